@@ -1,0 +1,41 @@
+cmake_minimum_required(VERSION 3.25)
+project(osmi VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
+endif()
+
+option(OSMI_BUILD_TOOLS "Build osmi-convert and the osmi CLI (host tools; the CLI needs OpenCV)" ON)
+option(OSMI_BUILD_TESTS "Build the test suite" ON)
+option(OSMI_BUILD_BENCH "Build the Google Benchmark suite" ON)
+option(OSMI_WERROR "Treat warnings as errors" OFF)
+
+add_compile_options(-Wall -Wextra)
+if(OSMI_WERROR)
+  add_compile_options(-Werror)
+endif()
+
+# Where the Python reference lives; tests run it with Debian's interpreter (python3-torch).
+set(OSMI_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with torch, numpy and POT")
+
+find_package(FlatBuffers REQUIRED)
+
+add_subdirectory(kernels)
+add_subdirectory(runtime)
+if(OSMI_BUILD_TOOLS)
+  add_subdirectory(models)
+  add_subdirectory(converter)
+  add_subdirectory(tools)
+endif()
+if(OSMI_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(OSMI_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,20 @@
+# Model file, arena, executor, session. Depends on kernels and FlatBuffers only (cross-compiles).
+set(OSMI_SCHEMA ${CMAKE_CURRENT_SOURCE_DIR}/schema/osmi_model.fbs)
+set(OSMI_SCHEMA_DIR ${CMAKE_CURRENT_BINARY_DIR}/generated/osmi)
+set(OSMI_SCHEMA_HEADER ${OSMI_SCHEMA_DIR}/osmi_model_generated.h)
+find_program(OSMI_FLATC flatc REQUIRED)
+add_custom_command(
+  OUTPUT ${OSMI_SCHEMA_HEADER}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${OSMI_SCHEMA_DIR}
+  COMMAND ${OSMI_FLATC} --cpp --scoped-enums -o ${OSMI_SCHEMA_DIR} ${OSMI_SCHEMA}
+  DEPENDS ${OSMI_SCHEMA}
+  COMMENT "flatc: generating osmi_model_generated.h")
+add_custom_target(osmi_schema DEPENDS ${OSMI_SCHEMA_HEADER})
+
+file(GLOB OSMI_RUNTIME_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(osmi_runtime STATIC ${OSMI_RUNTIME_SOURCES} ${OSMI_SCHEMA_HEADER})
+add_dependencies(osmi_runtime osmi_schema)
+target_include_directories(osmi_runtime
+  PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_CURRENT_BINARY_DIR}/generated
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(osmi_runtime PUBLIC osmi_kernels flatbuffers::flatbuffers)

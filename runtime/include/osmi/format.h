@@ -1,0 +1,65 @@
+// The .osmi container: shared by the converter (writer) and the runtime (reader).
+//
+//   offset 0   FileHeader (64 bytes, little-endian)
+//   offset 64  FlatBuffer (schema runtime/schema/osmi_model.fbs, identifier "OSMI")
+//   zero pad   to a multiple of kDataAlignment
+//   data_off   weights data section; every weight tensor offset is relative to data_off and
+//              a multiple of kDataAlignment, so the mmapped file is used in place.
+//
+// The checksum is XXH64 (seed 0) over the whole file with the 8 checksum bytes read as zero, so a
+// flipped byte anywhere (header, FlatBuffer, padding or weights) is detected.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+
+namespace osmi::format {
+
+inline constexpr char kMagic[8] = {'O', 'S', 'M', 'I', 'M', 'D', 'L', '\0'};
+inline constexpr uint32_t kContainerVersion = 1;
+inline constexpr uint32_t kSchemaVersion = 1;     // Model.schema_version this build reads
+inline constexpr uint64_t kHeaderSize = 64;
+inline constexpr uint64_t kDataAlignment = 64;
+inline constexpr uint64_t kArenaAlignment = 64;
+// Kernels may read (never write) up to this many bytes past the end of an arena tensor.
+inline constexpr uint64_t kArenaOverreadPad = 64;
+
+// Weight layout ids (Tensor.packing). The runtime refuses a weight whose packing its kernels
+// do not understand rather than silently repacking.
+inline constexpr uint32_t kPackingRowMajor = 0;   // PyTorch layout as in the state_dict (BN folded)
+
+struct FileHeader {
+  char magic[8];
+  uint32_t container_version;
+  uint32_t header_size;        // = kHeaderSize
+  uint64_t flatbuffer_offset;  // = kHeaderSize
+  uint64_t flatbuffer_size;
+  uint64_t data_offset;        // multiple of kDataAlignment, >= flatbuffer_offset + flatbuffer_size
+  uint64_t data_size;
+  uint64_t file_size;          // data_offset + data_size
+  uint64_t checksum;           // XXH64 of the file with this field zeroed
+};
+static_assert(sizeof(FileHeader) == kHeaderSize, "header must be 64 bytes");
+inline constexpr size_t kChecksumFieldOffset = 56;
+
+// Streaming XXH64 (Yann Collet's public algorithm, reimplemented), so the writer can hash while
+// writing and the reader can hash an mmapped file without copies.
+class Xxh64 {
+ public:
+  explicit Xxh64(uint64_t seed = 0);
+  void update(const void* data, size_t len);
+  uint64_t digest() const;
+
+ private:
+  uint64_t v_[4];
+  uint64_t total_ = 0;
+  unsigned char buf_[32];
+  size_t buf_len_ = 0;
+  uint64_t seed_;
+};
+
+// Checksum of a whole container image in memory, reading the checksum field as zero.
+uint64_t container_checksum(const unsigned char* file, size_t size);
+
+inline constexpr uint64_t align_up(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
+
+}  // namespace osmi::format

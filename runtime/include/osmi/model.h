@@ -1,0 +1,48 @@
+// A loaded, fully verified .osmi model. Immutable after load and shareable between sessions
+// (and threads): weights are used in place from the read-only mapping.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include "osmi/status.h"
+
+namespace osmi {
+namespace fb { struct Model; }
+
+struct LoadOptions {
+  // Verify the whole-file XXH64 checksum (reads every byte once). Skip only for a file that was
+  // verified before and cannot have changed.
+  bool verify_checksum = true;
+};
+
+class Model {
+ public:
+  // mmaps `path`, checks header, checksum, FlatBuffers verifier and the semantic checks
+  // (offsets/sizes inside file and arena, op arity and shapes, def-before-use, plan overlaps).
+  static Status load(const std::string& path, const LoadOptions& options,
+                     std::unique_ptr<Model>* out);
+  // Same checks on a caller-owned image (must stay alive and 64-byte aligned).
+  static Status from_buffer(const void* data, size_t size, const LoadOptions& options,
+                            std::unique_ptr<Model>* out);
+  ~Model();
+  Model(const Model&) = delete;
+  Model& operator=(const Model&) = delete;
+
+  const fb::Model& graph() const;           // the verified FlatBuffer root
+  const unsigned char* data_section() const;  // weights, 64-byte aligned
+  size_t data_size() const;
+  size_t file_size() const;
+  // Bytes a Session needs for its arena (plan + overread pad), rounded to the alignment.
+  size_t arena_bytes() const;
+  int find_tensor(std::string_view name) const;  // -1 when absent
+
+ private:
+  Model();
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace osmi
