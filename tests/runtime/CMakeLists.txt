@@ -1,0 +1,19 @@
+# Runtime core tests: container writer, XXH64, loader verification, session execution and the
+# no-allocation guarantee of Session::run.
+
+add_executable(osmi_runtime_format_tests xxh64_test.cpp container_writer_test.cpp)
+target_link_libraries(osmi_runtime_format_tests PRIVATE osmi_runtime GTest::gtest GTest::gtest_main)
+gtest_discover_tests(osmi_runtime_format_tests TEST_PREFIX "runtime.")
+
+# Live cross-check of XXH64 against Python's xxhash module, when python3 has it.
+add_executable(osmi_xxh64_print xxh64_print.cpp)
+target_link_libraries(osmi_xxh64_print PRIVATE osmi_runtime)
+execute_process(COMMAND ${OSMI_PYTHON} -c "import xxhash"
+                RESULT_VARIABLE OSMI_XXHASH_RC OUTPUT_QUIET ERROR_QUIET)
+if(OSMI_XXHASH_RC EQUAL 0)
+  add_test(NAME runtime.xxh64_vs_python
+           COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/xxh64_vs_python.py
+                   $<TARGET_FILE:osmi_xxh64_print>)
+else()
+  message(STATUS "osmi: python3 has no xxhash module; runtime.xxh64_vs_python skipped")
+endif()
