@@ -1,0 +1,3 @@
+add_executable(safetensors_test safetensors_test.cpp)
+target_link_libraries(safetensors_test PRIVATE osmi_safetensors GTest::gtest_main)
+gtest_discover_tests(safetensors_test)
