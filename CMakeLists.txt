@@ -16,6 +16,11 @@ option(OSMI_BUILD_BENCH "Build the Google Benchmark suite" ON)
 option(OSMI_WERROR "Treat warnings as errors" OFF)
 
 add_compile_options(-Wall -Wextra)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  # GCC 12 at -O3 reports false -Wrestrict positives inside libstdc++'s std::string operator+
+  # (GCC PR 105329); the warning is unusable with -Werror until that is fixed.
+  add_compile_options(-Wno-restrict)
+endif()
 if(OSMI_WERROR)
   add_compile_options(-Werror)
 endif()
