@@ -1,0 +1,118 @@
+// Model: owns (or borrows) the verified image; builds the tensor-name index once at load.
+#include "osmi/model.h"
+
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <algorithm>
+#include <cstring>
+#include <string>
+#include <unordered_map>
+
+#include "diag_text.h"
+#include "model_checks.h"
+
+namespace osmi {
+
+struct Model::Impl {
+  // Mapping owned by this model (load); null for from_buffer.
+  void* mapping = nullptr;
+  size_t mapping_size = 0;
+  const unsigned char* image = nullptr;
+  size_t image_size = 0;
+  detail::ContainerView view;
+  size_t arena_bytes = 0;
+  // Keys view the names inside the FlatBuffer, which lives as long as the model.
+  std::unordered_map<std::string_view, int> tensor_index;
+
+  ~Impl() {
+    if (mapping) munmap(mapping, mapping_size);
+  }
+  Status verify(const unsigned char* image, size_t size, const LoadOptions& options);
+};
+
+Model::Model() : impl_(std::make_unique<Impl>()) {}
+Model::~Model() = default;
+
+Status Model::from_buffer(const void* data, size_t size, const LoadOptions& options,
+                          std::unique_ptr<Model>* out) {
+  if (!data) return Status(StatusCode::kInvalidArgument, "model buffer is null");
+  if (reinterpret_cast<uintptr_t>(data) % format::kDataAlignment != 0) {
+    return Status(StatusCode::kInvalidArgument, "model buffer is not 64-byte aligned");
+  }
+  std::unique_ptr<Model> m(new Model());
+  OSMI_RETURN_IF_ERROR(m->impl_->verify(static_cast<const unsigned char*>(data), size, options));
+  *out = std::move(m);
+  return Status::Ok();
+}
+
+Status Model::load(const std::string& path, const LoadOptions& options,
+                   std::unique_ptr<Model>* out) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    return Status(StatusCode::kIoError, "cannot open '" + path + "': " + std::strerror(errno));
+  }
+  struct stat st;
+  if (::fstat(fd, &st) != 0) {
+    const int e = errno;
+    ::close(fd);
+    return Status(StatusCode::kIoError, "cannot stat '" + path + "': " + std::strerror(e));
+  }
+  if (!S_ISREG(st.st_mode)) {
+    ::close(fd);
+    return Status(StatusCode::kIoError, "'" + path + "' is not a regular file");
+  }
+  const size_t size = static_cast<size_t>(st.st_size);
+  if (size < format::kHeaderSize) {
+    ::close(fd);
+    return Status(StatusCode::kInvalidModel,
+                  "'" + path + "': file is " + std::to_string(size) +
+                      " bytes, smaller than the 64-byte header");
+  }
+  void* map = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
+  const int map_errno = errno;
+  ::close(fd);  // the mapping keeps the file referenced
+  if (map == MAP_FAILED) {
+    return Status(StatusCode::kIoError, "cannot mmap '" + path + "': " + std::strerror(map_errno));
+  }
+  std::unique_ptr<Model> m(new Model());
+  m->impl_->mapping = map;
+  m->impl_->mapping_size = size;
+  Status s = m->impl_->verify(static_cast<const unsigned char*>(map), size, options);
+  if (!s.ok()) return Status(s.code(), "'" + path + "': " + s.message());
+  *out = std::move(m);
+  return Status::Ok();
+}
+
+Status Model::Impl::verify(const unsigned char* img, size_t size, const LoadOptions& options) {
+  OSMI_RETURN_IF_ERROR(detail::check_container(img, size, options.verify_checksum, &view));
+  const fb::Model& root = *view.root;
+  OSMI_RETURN_IF_ERROR(detail::check_graph(root, view.header.data_size));
+  image = img;
+  image_size = size;
+  const uint64_t align = std::max<uint64_t>(root.plan()->alignment(), format::kArenaAlignment);
+  arena_bytes = static_cast<size_t>(
+      format::align_up(root.plan()->arena_bytes() + format::kArenaOverreadPad, align));
+  const auto& tensors = *root.tensors();
+  tensor_index.reserve(tensors.size());
+  for (uint32_t i = 0; i < tensors.size(); ++i) {
+    tensor_index.emplace(tensors.Get(i)->name()->string_view(), static_cast<int>(i));
+  }
+  return Status::Ok();
+}
+
+const fb::Model& Model::graph() const { return *impl_->view.root; }
+const unsigned char* Model::data_section() const { return impl_->view.data; }
+size_t Model::data_size() const { return static_cast<size_t>(impl_->view.header.data_size); }
+size_t Model::file_size() const { return impl_->image_size; }
+size_t Model::arena_bytes() const { return impl_->arena_bytes; }
+
+int Model::find_tensor(std::string_view name) const {
+  const auto it = impl_->tensor_index.find(name);
+  return it == impl_->tensor_index.end() ? -1 : it->second;
+}
+
+}  // namespace osmi

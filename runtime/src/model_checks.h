@@ -1,0 +1,57 @@
+// Load-time verification of a .osmi image, in passes:
+//   check_container: header fields, sizes, checksum, FlatBuffers identifier + verifier, schema
+//                    version. Nothing in the FlatBuffer is read before this passes.
+//   check_graph:     semantic checks on the verified FlatBuffer: tensors (dtype, shape, size,
+//                    offsets inside the data section / arena), model inputs/outputs, every op's
+//                    arity and shapes (check_op), def-before-use and the memory plan (no two
+//                    arena tensors share bytes while both are live).
+// Every failure is a kInvalidModel Status with a one-line message naming the problem.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "osmi/format.h"
+#include "osmi/osmi_model_generated.h"
+#include "osmi/status.h"
+
+namespace osmi::detail {
+
+struct ContainerView {
+  format::FileHeader header{};
+  const fb::Model* root = nullptr;
+  const unsigned char* data = nullptr;  // weights section
+};
+
+Status check_container(const unsigned char* image, size_t size, bool verify_checksum,
+                       ContainerView* out);
+
+// `data_size`: bytes of the weights section every Weight tensor must fit in.
+Status check_graph(const fb::Model& model, uint64_t data_size);
+
+// Arity, tensor kinds and shapes of op `index` against its options (schema comments), including
+// the scratch size the kernels need. Assumes check_graph's tensor pass succeeded (indices of the
+// op are checked here before use).
+Status check_op(const fb::Model& model, int index);
+
+// "Conv2d" for fb::OpOptions::Conv2dOptions; "unknown" outside the union.
+std::string op_type_name(fb::OpOptions type);
+// "op 3 'name' (Conv2d)", the prefix of every op error message.
+std::string op_label(const fb::Model& model, int index);
+// Bytes per element; 0 for an unknown dtype.
+size_t dtype_size(fb::DType dtype);
+// "[2,3,4]"
+std::string shape_text(const std::vector<int64_t>& dims);
+
+// Scratch bytes the Sinkhorn op needs: float64 copies of both point sets, then the kernel's own.
+size_t sinkhorn_op_scratch_bytes(int n1, int n2);
+
+}  // namespace osmi::detail
+
+// Early return of a failed Status (load-time code only).
+#define OSMI_RETURN_IF_ERROR(expr)      \
+  do {                                  \
+    ::osmi::Status osmi_status_ = (expr); \
+    if (!osmi_status_.ok()) return osmi_status_; \
+  } while (0)
