@@ -4,7 +4,6 @@
 #include <cstring>
 #include <string>
 
-#include "diag_text.h"
 #include "model_checks.h"
 
 namespace osmi::detail {

@@ -4,7 +4,6 @@
 #include <unordered_set>
 #include <vector>
 
-#include "diag_text.h"
 #include "model_checks.h"
 
 namespace osmi::detail {

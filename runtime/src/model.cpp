@@ -12,7 +12,6 @@
 #include <string>
 #include <unordered_map>
 
-#include "diag_text.h"
 #include "model_checks.h"
 
 namespace osmi {

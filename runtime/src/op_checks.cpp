@@ -5,7 +5,6 @@
 #include <string>
 #include <vector>
 
-#include "diag_text.h"
 #include "model_checks.h"
 #include "osmi/kernels/reference.h"
 
