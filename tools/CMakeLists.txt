@@ -1,1 +1,12 @@
-# filled in by its owner
+# Host tools on top of the runtime: image I/O (OpenCV), .npy/.ply readers, the osmi CLI.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(nlohmann_json REQUIRED)
+
+add_library(osmi_io STATIC io/npy.cpp io/image_io.cpp)
+target_include_directories(osmi_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(osmi_io PUBLIC osmi_runtime ${OpenCV_LIBS})
+target_include_directories(osmi_io SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+
+add_executable(osmi cli/main.cpp cli/args.cpp cli/cmd_info.cpp cli/cmd_ot.cpp cli/cmd_run.cpp cli/graph_stats.cpp)
+target_include_directories(osmi PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(osmi PRIVATE osmi_io osmi_runtime nlohmann_json::nlohmann_json)

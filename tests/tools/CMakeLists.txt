@@ -1,0 +1,20 @@
+add_executable(tools_io_test npy_test.cpp args_test.cpp)
+target_link_libraries(tools_io_test PRIVATE osmi_io GTest::gtest_main)
+target_include_directories(tools_io_test PRIVATE ${PROJECT_SOURCE_DIR}/tools)
+target_sources(tools_io_test PRIVATE ${PROJECT_SOURCE_DIR}/tools/cli/args.cpp)
+gtest_discover_tests(tools_io_test)
+
+# CLI contract tests: run the real binaries as a user would.
+execute_process(COMMAND ${OSMI_PYTHON} -c "import ot, numpy" RESULT_VARIABLE OSMI_POT_RC OUTPUT_QUIET ERROR_QUIET)
+if(OSMI_POT_RC EQUAL 0)
+  add_test(NAME cli_ot_matches_pot
+           COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_ot_cli.py $<TARGET_FILE:osmi>)
+else()
+  message(STATUS "osmi: POT not importable; cli_ot_matches_pot skipped")
+endif()
+execute_process(COMMAND ${OSMI_PYTHON} -c "import numpy" RESULT_VARIABLE OSMI_NUMPY_RC OUTPUT_QUIET ERROR_QUIET)
+if(OSMI_NUMPY_RC EQUAL 0)
+  add_test(NAME cli_bad_input_errors
+           COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_errors.py $<TARGET_FILE:osmi>
+                   ${PROJECT_SOURCE_DIR})
+endif()

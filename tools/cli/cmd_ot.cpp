@@ -1,0 +1,58 @@
+// osmi ot --source S.npy --target T.npy [--reg E] [--max-iters N] [--tol T] [--json]
+// Entropic OT between two uniform point sets with Euclidean cost, spec §11, float64.
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+
+#include "cli/args.h"
+#include "cli/commands.h"
+#include "io/npy.h"
+#include "osmi/kernels/reference.h"
+
+namespace osmi::cli {
+namespace {
+
+std::vector<double> load_points(const std::string& flag, const std::string& path, int* n) {
+  io::NpyArray a;
+  Status s = io::read_npy(path, &a);
+  if (!s.ok()) throw ArgError(flag + " " + s.message());
+  if (a.shape.size() != 2 || a.shape[1] != 2 || a.shape[0] < 1)
+    throw ArgError(flag + " " + path + ": expected shape [n,2] with n >= 1");
+  if (a.shape[0] > 100000) throw ArgError(flag + " " + path + ": more than 100000 points");
+  for (size_t i = 0; i < a.data.size(); ++i)
+    if (!std::isfinite(a.data[i]))
+      throw ArgError(flag + " " + path + ": non-finite value at point " + std::to_string(i / 2));
+  *n = static_cast<int>(a.shape[0]);
+  return a.data;
+}
+
+}  // namespace
+
+int cmd_ot(const std::vector<std::string>& argv) {
+  Args args(argv, {"--source", "--target", "--reg", "--max-iters", "--tol"}, {"--json"});
+  if (!args.positional().empty()) throw ArgError("unexpected argument '" + args.positional()[0] + "'");
+  int n1 = 0, n2 = 0;
+  std::vector<double> src = load_points("--source", args.str("--source"), &n1);
+  std::vector<double> dst = load_points("--target", args.str("--target"), &n2);
+  const double reg = args.number("--reg", 0.01, 1e-6, 1e6);
+  const long iters = args.integer("--max-iters", 1000, 1, 10000000);
+  const double tol = args.number("--tol", 1e-9, 0.0, 1e6);
+  if (double(n1) * n2 > 1e8) throw ArgError("problem too large: " + std::to_string(n1) + "x" + std::to_string(n2));
+
+  std::vector<double> scratch(kernels::sinkhorn_points_scratch_doubles(n1, n2));
+  kernels::SinkhornResult r = kernels::sinkhorn_points_ref(n1, src.data(), n2, dst.data(), reg,
+                                                           static_cast<int>(iters), tol, scratch.data());
+  if (!std::isfinite(r.cost)) throw std::runtime_error("Sinkhorn produced a non-finite cost (reg too small?)");
+  if (args.has("--json")) {
+    nlohmann::json j = {{"cost", r.cost}, {"iterations", r.iterations}, {"marginal_error", r.marginal_error},
+                        {"reg", reg}, {"n_source", n1}, {"n_target", n2}};
+    std::printf("%s\n", j.dump().c_str());
+  } else {
+    std::printf("cost %.12g  iterations %d  marginal_error %.3g  (reg %g, %dx%d)\n", r.cost,
+                r.iterations, r.marginal_error, reg, n1, n2);
+  }
+  return 0;
+}
+
+}  // namespace osmi::cli

@@ -1,0 +1,204 @@
+// osmi run: image (+ segmentation image) + language features + OVA features -> polygon, mask.
+// Spec §2 inputs, §3 preprocessing, §10 post-processing, §16 CLI and JSON.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+
+#include "cli/args.h"
+#include "cli/commands.h"
+#include "io/image_io.h"
+#include "io/npy.h"
+#include "osmi/kernels/reference.h"
+#include "osmi/model.h"
+#include "osmi/osmi_model_generated.h"
+#include "osmi/session.h"
+
+namespace osmi::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// A [d] or [1,d] vector (llp/vci) or an [rows, cols] matrix (ova), checked against the model.
+std::vector<float> load_features(const std::string& flag, const std::string& path, int64_t rows,
+                                 int64_t cols) {
+  io::NpyArray a;
+  Status s = io::read_npy(path, &a);
+  if (!s.ok()) throw ArgError(flag + " " + s.message());
+  bool ok;
+  if (rows == 1)
+    ok = (a.shape.size() == 1 && a.shape[0] == cols) ||
+         (a.shape.size() == 2 && a.shape[0] == 1 && a.shape[1] == cols);
+  else
+    ok = a.shape.size() == 2 && a.shape[0] == rows && a.shape[1] == cols;
+  if (!ok) {
+    std::string got = "[";
+    for (size_t i = 0; i < a.shape.size(); ++i) got += (i ? "," : "") + std::to_string(a.shape[i]);
+    got += "]";
+    const std::string want = rows == 1 ? "[" + std::to_string(cols) + "] or [1," + std::to_string(cols) + "]"
+                                       : "[" + std::to_string(rows) + "," + std::to_string(cols) + "]";
+    throw ArgError(flag + " " + path + ": shape " + got + " does not match the model's " + want);
+  }
+  std::vector<float> v(a.data.size());
+  for (size_t i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(a.data[i]) || std::fabs(a.data[i]) > 3.0e38)
+      throw ArgError(flag + " " + path + ": non-finite value at index " + std::to_string(i));
+    v[i] = static_cast<float>(a.data[i]);
+  }
+  return v;
+}
+
+void set_input(Session& s, const std::string& name, const std::vector<float>& v) {
+  Status st = s.set_input(name, v.data(), v.size());
+  if (!st.ok()) throw std::runtime_error(st.message());
+}
+
+}  // namespace
+
+int cmd_run(const std::vector<std::string>& argv) {
+  Args args(argv,
+            {"--model", "--image", "--seg", "--llp", "--instruction", "--vci", "--description", "--ova",
+             "--points", "--camera", "--threads", "--budget-ms", "--mask", "--overlay"},
+            {"--json"});
+  if (!args.positional().empty()) throw ArgError("unexpected argument '" + args.positional()[0] + "'");
+  const int threads = static_cast<int>(args.integer("--threads", 1, 1, 256));
+  const double budget = args.number("--budget-ms", 0.0, 0.0, 1e7);
+  const bool has_budget = args.has("--budget-ms");
+  const std::string model_path = args.str("--model");
+  const std::string image_path = args.str("--image");
+
+  const auto t_load = Clock::now();
+  std::unique_ptr<Model> model;
+  Status st = Model::load(model_path, LoadOptions{}, &model);
+  if (!st.ok()) throw std::runtime_error(st.message());
+  const double load_ms = ms_since(t_load);
+  const fb::ModelConfig& cfg = *model->graph().config();
+  const int H = cfg.height(), W = cfg.width();
+
+  // Validate every input flag against the model before doing any work.
+  if (args.has("--llp") && args.has("--instruction")) throw ArgError("give --llp or --instruction, not both");
+  if (args.has("--vci") && args.has("--description")) throw ArgError("give --vci or --description, not both");
+  if (args.has("--ova") && args.has("--points")) throw ArgError("give --ova or --points, not both");
+  if (args.has("--instruction"))
+    throw ArgError("--instruction: this model has no text encoder; pass the instruction's embedding as --llp H.npy ([" +
+                   std::to_string(cfg.d_llp()) + "] float32)");
+  if (!args.has("--llp")) throw ArgError("--llp H.npy is required (instruction embedding, [" + std::to_string(cfg.d_llp()) + "])");
+  if (cfg.use_vci()) {
+    if (args.has("--description"))
+      throw ArgError("--description: this model has no text encoder; pass the description's embedding as --vci H.npy ([" +
+                     std::to_string(cfg.d_vci()) + "] float32)");
+    if (!args.has("--vci")) throw ArgError("--vci H.npy is required by this model (description embedding, [" + std::to_string(cfg.d_vci()) + "])");
+  } else if (args.has("--vci") || args.has("--description")) {
+    throw ArgError("this model was built with use_vci=false and takes no --vci/--description");
+  }
+  if (cfg.use_ova()) {
+    if (args.has("--points") || args.has("--camera"))
+      throw ArgError("--points/--camera: point-cloud input is not supported by this build yet; pass --ova FEATS.npy ([" +
+                     std::to_string(cfg.n_near()) + "," + std::to_string(cfg.d_os()) + "])");
+    if (!args.has("--ova")) throw ArgError("--ova FEATS.npy is required by this model ([" + std::to_string(cfg.n_near()) + "," + std::to_string(cfg.d_os()) + "])");
+  } else if (args.has("--ova") || args.has("--points")) {
+    throw ArgError("this model was built with use_ova=false and takes no --ova/--points");
+  }
+  if (cfg.use_seg() && !args.has("--seg"))
+    throw ArgError("--seg SEG.png is required by this model (SAM colour label image)");
+  if (!cfg.use_seg() && args.has("--seg")) throw ArgError("this model was built with use_seg=false and takes no --seg");
+
+  const auto t_pre = Clock::now();
+  cv::Mat image = io::read_rgb_image("--image", image_path);
+  std::vector<float> img(size_t(3) * H * W);
+  io::rgb_to_planar(image, W, H, cfg.pixel_scale(), img.data());
+  std::vector<float> seg;
+  if (cfg.use_seg()) {
+    cv::Mat s = io::read_rgb_image("--seg", args.str("--seg"));
+    seg.resize(img.size());
+    io::rgb_to_planar(s, W, H, cfg.pixel_scale(), seg.data());
+  }
+  std::vector<float> llp = load_features("--llp", args.str("--llp"), 1, cfg.d_llp());
+  std::vector<float> vci, ova;
+  if (cfg.use_vci()) vci = load_features("--vci", args.str("--vci"), 1, cfg.d_vci());
+  if (cfg.use_ova()) ova = load_features("--ova", args.str("--ova"), cfg.n_near(), cfg.d_os());
+
+  SessionOptions so;
+  so.threads = threads;
+  std::unique_ptr<Session> session;
+  st = Session::create(*model, so, &session);
+  if (!st.ok()) throw std::runtime_error(st.message());
+  set_input(*session, "img", img);
+  if (cfg.use_seg()) set_input(*session, "seg", seg);
+  set_input(*session, "h_llp", llp);
+  if (cfg.use_vci()) set_input(*session, "h_vci", vci);
+  if (cfg.use_ova()) set_input(*session, "ova_feats", ova);
+  const double pre_ms = ms_since(t_pre);
+
+  RunStats rs;
+  st = session->run(&rs);
+  if (!st.ok()) throw std::runtime_error(st.message());
+
+  const auto t_post = Clock::now();
+  size_t count = 0;
+  const float* y = session->output_data("vertices", &count);
+  if (!y || count % 2) throw std::runtime_error("model has no [N,2] output named 'vertices'");
+  const int n = static_cast<int>(count / 2);
+  // §10.1: x = u * W_in, mapped back to the original image: x / s_x with s_x = W_in / W_orig.
+  const int ow = image.cols, oh = image.rows;
+  std::vector<double> xy(count);
+  for (int i = 0; i < n; ++i) {
+    xy[2 * i] = double(y[2 * i]) * W * (double(ow) / W);
+    xy[2 * i + 1] = double(y[2 * i + 1]) * H * (double(oh) / H);
+  }
+  std::vector<uint8_t> mask;
+  const bool want_mask = args.has("--mask") || args.has("--overlay");
+  if (want_mask) {
+    mask.resize(size_t(ow) * oh);
+    std::vector<double> scratch(n);
+    kernels::rasterize_polygon_evenodd(n, xy.data(), oh, ow, mask.data(), scratch.data());
+    if (args.has("--mask")) io::write_mask_png(args.str("--mask"), mask, ow, oh);
+    if (args.has("--overlay")) io::write_overlay(args.str("--overlay"), image, mask, xy, "");
+  }
+  const double post_ms = ms_since(t_post);
+  const double total_ms = pre_ms + rs.total_ms + post_ms;
+  const bool met = !has_budget || total_ms <= budget;
+
+  if (args.has("--json")) {
+    nlohmann::json verts = nlohmann::json::array(), norm = nlohmann::json::array();
+    for (int i = 0; i < n; ++i) {
+      verts.push_back({xy[2 * i], xy[2 * i + 1]});
+      norm.push_back({double(y[2 * i]), double(y[2 * i + 1])});
+    }
+    nlohmann::json timing = {{"total", total_ms}, {"preprocess", pre_ms}, {"inference", rs.total_ms},
+                             {"postprocess", post_ms}, {"model_load", load_ms}};
+    for (int s = 0; s < kNumStages; ++s)
+      if (rs.stage_ms[s] > 0) timing[stage_name(s)] = rs.stage_ms[s];
+    nlohmann::json j = {{"vertices", verts},
+                        {"vertices_normalized", norm},
+                        {"image_size", {ow, oh}},
+                        {"model_input_size", {W, H}},
+                        {"timing_ms", timing},
+                        {"arena_bytes", session->arena_bytes()},
+                        {"threads", threads},
+                        {"budget_ms", has_budget ? nlohmann::json(budget) : nlohmann::json(nullptr)},
+                        {"deadline_met", met},
+                        {"providers", {{"seg", cfg.use_seg() ? "file" : "unused"},
+                                       {"llp", "npy"},
+                                       {"vci", cfg.use_vci() ? "npy" : "unused"},
+                                       {"ova", cfg.use_ova() ? "npy" : "unused"}}}};
+    if (want_mask) {
+      size_t area = 0;
+      for (uint8_t m : mask) area += m != 0;
+      j["mask_area_pixels"] = area;
+    }
+    std::printf("%s\n", j.dump().c_str());
+  } else {
+    std::printf("vertices (pixels of the %dx%d image):", ow, oh);
+    for (int i = 0; i < n; ++i) std::printf(" (%.1f,%.1f)", xy[2 * i], xy[2 * i + 1]);
+    std::printf("\ntotal %.2f ms (preprocess %.2f, inference %.2f, postprocess %.2f)%s\n", total_ms, pre_ms,
+                rs.total_ms, post_ms, has_budget ? (met ? ", deadline met" : ", DEADLINE MISSED") : "");
+  }
+  return 0;
+}
+
+}  // namespace osmi::cli

@@ -1,0 +1,15 @@
+// Per-op MAC counts recomputed from the verified graph's shapes with the spec §1 rules
+// (Conv2d/Linear weight uses plus the QK^T and AV matmuls), independent of the converter's
+// stored total, and the arena lower bound check.
+#pragma once
+#include <cstdint>
+
+namespace osmi::fb { struct Model; struct Op; }
+
+namespace osmi::cli {
+
+uint64_t op_macs(const fb::Model& m, const fb::Op& op);
+uint64_t graph_macs(const fb::Model& m);
+uint64_t weight_scalars(const fb::Model& m);  // scalars in Weight tensors (after BN folding)
+
+}  // namespace osmi::cli

@@ -1,0 +1,41 @@
+// osmi: info | run | ot (spec §16). Every failure is one line on stderr and a non-zero exit.
+#include <cstdio>
+#include <exception>
+#include <string>
+#include <vector>
+
+#include "cli/commands.h"
+
+namespace {
+void usage() {
+  std::fprintf(stderr,
+               "usage: osmi <command> [options]\n"
+               "  info M.osmi [--json]\n"
+               "  run --model M.osmi --image IMG.png [--seg SEG.png] --llp H.npy [--vci H.npy]\n"
+               "      [--ova FEATS.npy] [--threads N] [--budget-ms B] [--mask OUT.png] [--overlay OUT.png] [--json]\n"
+               "  ot --source S.npy --target T.npy [--reg E] [--max-iters N] [--tol T] [--json]\n");
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    usage();
+    return 2;
+  }
+  const std::string cmd = argv[1];
+  if (cmd == "--help" || cmd == "-h" || cmd == "help") {
+    usage();
+    return 0;
+  }
+  std::vector<std::string> args(argv + 2, argv + argc);
+  try {
+    if (cmd == "info") return osmi::cli::cmd_info(args);
+    if (cmd == "run") return osmi::cli::cmd_run(args);
+    if (cmd == "ot") return osmi::cli::cmd_ot(args);
+    std::fprintf(stderr, "osmi: unknown command '%s' (try: info, run, ot)\n", cmd.c_str());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "osmi %s: %s\n", cmd.c_str(), e.what());
+    return 1;
+  }
+}

@@ -1,0 +1,98 @@
+#include "io/image_io.h"
+
+#include <stdexcept>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace osmi::io {
+
+cv::Mat read_rgb_image(const std::string& flag, const std::string& path) {
+  cv::Mat m;
+  try {
+    m = cv::imread(path, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception&) {
+    m.release();
+  }
+  if (m.empty()) throw std::runtime_error(flag + " " + path + ": cannot read as a PNG or JPEG image");
+  if (m.depth() != CV_8U)
+    throw std::runtime_error(flag + " " + path + ": expected 8-bit channels, got " +
+                             std::to_string(8 * m.elemSize1()) + "-bit");
+  cv::Mat rgb;
+  switch (m.channels()) {
+    case 3: cv::cvtColor(m, rgb, cv::COLOR_BGR2RGB); break;
+    case 4: cv::cvtColor(m, rgb, cv::COLOR_BGRA2RGB); break;
+    default:
+      throw std::runtime_error(flag + " " + path + ": expected an RGB or RGBA image, got " +
+                               std::to_string(m.channels()) + " channel(s)");
+  }
+  if (rgb.cols < 1 || rgb.rows < 1) throw std::runtime_error(flag + " " + path + ": empty image");
+  return rgb;
+}
+
+void rgb_to_planar(const cv::Mat& rgb, int w, int h, double pixel_scale, float* out) {
+  cv::Mat src = rgb;
+  if (rgb.cols != w || rgb.rows != h) {
+    const bool shrink = rgb.cols > w || rgb.rows > h;
+    cv::resize(rgb, src, cv::Size(w, h), 0, 0, shrink ? cv::INTER_AREA : cv::INTER_LINEAR);
+  }
+  const size_t plane = size_t(w) * h;
+  for (int r = 0; r < h; ++r) {
+    const uint8_t* row = src.ptr<uint8_t>(r);
+    for (int c = 0; c < w; ++c)
+      for (int ch = 0; ch < 3; ++ch)
+        out[ch * plane + size_t(r) * w + c] = static_cast<float>(row[3 * c + ch] * pixel_scale);
+  }
+}
+
+void write_mask_png(const std::string& path, const std::vector<uint8_t>& mask, int w, int h) {
+  cv::Mat m(h, w, CV_8UC1, const_cast<uint8_t*>(mask.data()));
+  bool ok = false;
+  try {
+    ok = cv::imwrite(path, m);
+  } catch (const cv::Exception&) {
+    ok = false;
+  }
+  if (!ok) throw std::runtime_error("--mask " + path + ": cannot write PNG");
+}
+
+void write_overlay(const std::string& path, const cv::Mat& rgb, const std::vector<uint8_t>& mask,
+                   const std::vector<double>& xy, const std::string& caption) {
+  cv::Mat bgr;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  const cv::Vec3b tint(40, 200, 255);  // amber, BGR
+  for (int r = 0; r < bgr.rows; ++r)
+    for (int c = 0; c < bgr.cols; ++c)
+      if (mask[size_t(r) * bgr.cols + c]) {
+        cv::Vec3b& p = bgr.at<cv::Vec3b>(r, c);
+        for (int k = 0; k < 3; ++k) p[k] = static_cast<uint8_t>(0.55 * p[k] + 0.45 * tint[k]);
+      }
+  const int scale = std::max(1, std::min(bgr.cols, bgr.rows) / 160);
+  std::vector<cv::Point> poly;
+  for (size_t i = 0; i + 1 < xy.size(); i += 2)
+    poly.emplace_back(cvRound(xy[i]), cvRound(xy[i + 1]));
+  if (!poly.empty()) {
+    cv::polylines(bgr, poly, true, cv::Scalar(0, 255, 0), scale, cv::LINE_AA);
+    for (size_t i = 0; i < poly.size(); ++i) {
+      cv::circle(bgr, poly[i], 2 * scale, i == 0 ? cv::Scalar(0, 0, 255) : cv::Scalar(255, 255, 255),
+                 cv::FILLED, cv::LINE_AA);
+    }
+  }
+  if (!caption.empty()) {
+    const double fs = 0.35 * scale;
+    int base = 0;
+    cv::Size ts = cv::getTextSize(caption, cv::FONT_HERSHEY_SIMPLEX, fs, 1, &base);
+    cv::rectangle(bgr, cv::Rect(0, 0, bgr.cols, ts.height + base + 6), cv::Scalar(0, 0, 0), cv::FILLED);
+    cv::putText(bgr, caption, cv::Point(3, ts.height + 3), cv::FONT_HERSHEY_SIMPLEX, fs,
+                cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
+  }
+  bool ok = false;
+  try {
+    ok = cv::imwrite(path, bgr);
+  } catch (const cv::Exception&) {
+    ok = false;
+  }
+  if (!ok) throw std::runtime_error("--overlay " + path + ": cannot write image");
+}
+
+}  // namespace osmi::io
