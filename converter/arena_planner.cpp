@@ -1,0 +1,121 @@
+#include "arena_planner.h"
+
+#include <algorithm>
+#include <numeric>
+#include <string>
+
+namespace osmi::convert {
+namespace {
+
+uint64_t align(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
+bool lifetimes_overlap(const Lifetime& a, const Lifetime& b) {
+  return a.first <= b.last && b.first <= a.last;
+}
+
+}  // namespace
+
+ArenaPlan plan_arena(const std::vector<Lifetime>& buffers, uint64_t alignment) {
+  ArenaPlan plan;
+  plan.alignment = alignment;
+  plan.offsets.assign(buffers.size(), 0);
+  std::vector<size_t> order(buffers.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    if (buffers[a].bytes != buffers[b].bytes) return buffers[a].bytes > buffers[b].bytes;
+    return buffers[a].first < buffers[b].first;
+  });
+  std::vector<size_t> placed;
+  std::vector<std::pair<uint64_t, uint64_t>> busy;  // [begin, end) of conflicting buffers
+  for (size_t i : order) {
+    const uint64_t size = align(buffers[i].bytes, alignment);
+    busy.clear();
+    for (size_t j : placed)
+      if (lifetimes_overlap(buffers[i], buffers[j]))
+        busy.push_back({plan.offsets[j], plan.offsets[j] + align(buffers[j].bytes, alignment)});
+    std::sort(busy.begin(), busy.end());
+    // Lowest gap that fits: walk the conflicting ranges in offset order.
+    uint64_t offset = 0;
+    for (const auto& [begin, end] : busy) {
+      if (begin >= offset + size) break;
+      offset = std::max(offset, end);
+    }
+    plan.offsets[i] = offset;
+    if (size > 0) placed.push_back(i);
+    plan.arena_bytes = std::max(plan.arena_bytes, offset + size);
+  }
+  plan.lower_bound_bytes = arena_lower_bound(buffers, alignment);
+  return plan;
+}
+
+Status check_plan(const std::vector<Lifetime>& buffers, const ArenaPlan& plan) {
+  auto bad = [](std::string m) { return Status(StatusCode::kInternal, "arena plan: " + m); };
+  if (plan.offsets.size() != buffers.size()) return bad("offset count differs from buffer count");
+  if (plan.alignment == 0) return bad("alignment is 0");
+  for (size_t i = 0; i < buffers.size(); ++i) {
+    if (plan.offsets[i] % plan.alignment != 0)
+      return bad("buffer " + std::to_string(i) + " offset " + std::to_string(plan.offsets[i]) +
+                 " is not a multiple of " + std::to_string(plan.alignment));
+    if (plan.offsets[i] + buffers[i].bytes > plan.arena_bytes)
+      return bad("buffer " + std::to_string(i) + " ends past the arena");
+  }
+  for (size_t i = 0; i < buffers.size(); ++i) {
+    for (size_t j = i + 1; j < buffers.size(); ++j) {
+      if (!lifetimes_overlap(buffers[i], buffers[j])) continue;
+      const uint64_t ai = plan.offsets[i], bi = ai + buffers[i].bytes;
+      const uint64_t aj = plan.offsets[j], bj = aj + buffers[j].bytes;
+      if (ai < bj && aj < bi)
+        return bad("buffers " + std::to_string(i) + " and " + std::to_string(j) +
+                   " are live together and overlap in bytes");
+    }
+  }
+  return Status::Ok();
+}
+
+uint64_t arena_lower_bound(const std::vector<Lifetime>& buffers, uint64_t alignment) {
+  int last_op = -1;
+  for (const Lifetime& b : buffers) last_op = std::max(last_op, b.last);
+  if (last_op < 0) return 0;
+  // Sweep: +size at first, -size after last.
+  std::vector<int64_t> delta(static_cast<size_t>(last_op) + 2, 0);
+  for (const Lifetime& b : buffers) {
+    const int64_t s = static_cast<int64_t>(align(b.bytes, alignment));
+    delta[b.first] += s;
+    delta[b.last + 1] -= s;
+  }
+  int64_t live = 0, best = 0;
+  for (int t = 0; t <= last_op; ++t) best = std::max(best, live += delta[t]);
+  return static_cast<uint64_t>(best);
+}
+
+GraphLifetimes graph_lifetimes(const graph::Graph& g) {
+  using graph::TensorKind;
+  const int n = static_cast<int>(g.tensors.size());
+  const int last_op = std::max(0, static_cast<int>(g.ops.size()) - 1);
+  std::vector<int> first(n, -1), last(n, -1);
+  auto touch = [&](int t, int op) {
+    if (first[t] < 0) first[t] = op;
+    last[t] = std::max(last[t], op);
+  };
+  for (int i = 0; i < static_cast<int>(g.ops.size()); ++i) {
+    const graph::Op& op = g.ops[i];
+    for (int t : op.inputs) touch(t, i);
+    for (int t : op.outputs) touch(t, i);
+    if (op.scratch >= 0) touch(op.scratch, i);
+  }
+  GraphLifetimes out;
+  for (int t = 0; t < n; ++t) {
+    const graph::Tensor& tensor = g.tensors[t];
+    if (tensor.kind == TensorKind::Weight) continue;
+    Lifetime l;
+    l.bytes = tensor.bytes();
+    l.first = first[t] < 0 ? 0 : first[t];
+    l.last = last[t] < 0 ? l.first : last[t];
+    if (tensor.kind == TensorKind::Input) l.first = 0;     // written by the caller before op 0
+    if (tensor.kind == TensorKind::Output) l.last = last_op; // read by the caller after the run
+    out.tensor_ids.push_back(t);
+    out.lifetimes.push_back(l);
+  }
+  return out;
+}
+
+}  // namespace osmi::convert

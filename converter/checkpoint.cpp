@@ -1,0 +1,94 @@
+#include "checkpoint.h"
+
+#include <cmath>
+#include <map>
+#include <vector>
+
+#include "graph/weight_spec.h"
+
+namespace osmi::convert {
+namespace {
+
+std::string shape_str(const std::vector<int64_t>& s) {
+  std::string out = "[";
+  for (size_t i = 0; i < s.size(); ++i) out += (i ? "," : "") + std::to_string(s[i]);
+  return out + "]";
+}
+
+bool is_float_dtype(st::DType d) {
+  return d == st::DType::F32 || d == st::DType::F16 || d == st::DType::BF16;
+}
+
+std::string join(const std::vector<std::string>& parts) {
+  std::string out;
+  for (size_t i = 0; i < parts.size(); ++i) out += (i ? "; " : "") + parts[i];
+  return out;
+}
+
+}  // namespace
+
+Status resolve_config(const st::File& file, const std::string& config_path,
+                      graph::ModelConfig* out) {
+  if (!config_path.empty()) return graph::load_config_file(config_path, out);
+  auto it = file.metadata().find("config");
+  if (it == file.metadata().end())
+    return Status(StatusCode::kInvalidArgument,
+                  "no model config: the checkpoint has no __metadata__[\"config\"] and no "
+                  "--config was given");
+  Status s = graph::parse_config(it->second, out);
+  if (!s.ok()) return Status(s.code(), "checkpoint __metadata__ " + s.message());
+  return Status::Ok();
+}
+
+Status read_checkpoint(const st::File& file, const graph::ModelConfig& config,
+                       graph::WeightMap* out) {
+  const std::vector<graph::WeightSpec> expected = graph::expected_weights(config);
+  std::map<std::string, const graph::WeightSpec*> by_name;
+  for (const graph::WeightSpec& w : expected) by_name[w.name] = &w;
+
+  std::vector<std::string> missing, unexpected, mismatched;
+  for (const graph::WeightSpec& w : expected)
+    if (!file.find(w.name)) missing.push_back("missing " + w.name);
+  for (const auto& [name, view] : file.tensors()) {
+    auto it = by_name.find(name);
+    if (it == by_name.end()) {
+      if (!graph::is_optional_key(config, name)) {
+        unexpected.push_back("unexpected " + name);
+      } else if (view.dtype != st::DType::I64 || view.numel() != 1 || view.shape.size() > 1) {
+        mismatched.push_back(name + " has dtype " + st::dtype_name(view.dtype) + " shape " +
+                             shape_str(view.shape) + ", expected an I64 scalar");
+      }
+      continue;
+    }
+    if (view.shape != it->second->shape)
+      mismatched.push_back(name + " has shape " + shape_str(view.shape) + ", expected " +
+                           shape_str(it->second->shape));
+    if (!is_float_dtype(view.dtype))
+      mismatched.push_back(name + " has dtype " + std::string(st::dtype_name(view.dtype)) +
+                           ", expected F32, F16 or BF16");
+  }
+  std::vector<std::string> problems = missing;
+  problems.insert(problems.end(), unexpected.begin(), unexpected.end());
+  problems.insert(problems.end(), mismatched.begin(), mismatched.end());
+  if (!problems.empty())
+    return Status(StatusCode::kInvalidArgument, "checkpoint: " + join(problems));
+
+  graph::WeightMap weights;
+  std::vector<std::string> non_finite;
+  for (const graph::WeightSpec& w : expected) {
+    std::vector<float> values = st::to_f32(*file.find(w.name));
+    for (size_t i = 0; i < values.size(); ++i) {
+      if (!std::isfinite(values[i])) {
+        non_finite.push_back(w.name + " has a non-finite value at index " + std::to_string(i));
+        break;
+      }
+    }
+    weights[w.name] = std::move(values);
+  }
+  if (!non_finite.empty())
+    return Status(StatusCode::kInvalidArgument, "checkpoint: " + join(non_finite));
+  *out = std::move(weights);
+  return Status::Ok();
+}
+
+}  // namespace osmi::convert

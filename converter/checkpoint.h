@@ -1,0 +1,25 @@
+// Checkpoint check (spec §6.3): the safetensors file must hold exactly the expected keys with the
+// expected shapes for its config. Every problem is reported at once, each named, in one line.
+#pragma once
+#include <string>
+
+#include "graph/config.h"
+#include "graph/osmi3d_graph.h"
+#include "osmi/status.h"
+#include "safetensors.h"
+
+namespace osmi::convert {
+
+// Config from `config_path` when non-empty (it wins over the metadata), else from
+// __metadata__["config"]; neither is an error.
+Status resolve_config(const st::File& file, const std::string& config_path,
+                      graph::ModelConfig* out);
+
+// Compares the file with expected_weights(config): missing, unexpected, mis-shaped and
+// wrongly typed tensors are all listed; F32/F16/BF16 are converted to float32; any non-finite
+// value is rejected naming the key. `*.bn.num_batches_tracked` (I64 scalar) is optional and
+// ignored.
+Status read_checkpoint(const st::File& file, const graph::ModelConfig& config,
+                       graph::WeightMap* out);
+
+}  // namespace osmi::convert

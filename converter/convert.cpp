@@ -1,0 +1,118 @@
+#include "convert.h"
+
+#include <cstdio>
+
+#include "checkpoint.h"
+#include "darknet_weights.h"
+#include "graph/osmi3d_graph.h"
+#include "model_writer.h"
+#include "osmi/container_writer.h"
+#include "osmi/format.h"
+#include "safetensors.h"
+
+namespace osmi::convert {
+namespace {
+
+std::string grouped(uint64_t v) {
+  std::string s = std::to_string(v), out;
+  for (size_t i = 0; i < s.size(); ++i) {
+    if (i && (s.size() - i) % 3 == 0) out += ',';
+    out += s[i];
+  }
+  return out;
+}
+
+}  // namespace
+
+Status plan_graph(const graph::Graph& g, GraphLifetimes* lifetimes, ArenaPlan* plan) {
+  *lifetimes = graph_lifetimes(g);
+  *plan = plan_arena(lifetimes->lifetimes, format::kArenaAlignment);
+  return check_plan(lifetimes->lifetimes, *plan);
+}
+
+Status convert(const ConvertOptions& o, ConvertSummary* summary) {
+  graph::ModelConfig config;
+  graph::WeightMap weights;
+  graph::Graph g;
+  if (o.plan_only) {
+    if (o.config.empty() && o.weights.empty())
+      return Status(StatusCode::kInvalidArgument, "--plan-only needs --config or --weights");
+  } else if (o.weights.empty()) {
+    return Status(StatusCode::kInvalidArgument, "--weights is required");
+  } else if (o.output.empty()) {
+    return Status(StatusCode::kInvalidArgument, "-o is required");
+  }
+
+  const bool read_weights = !o.weights.empty() && !(o.plan_only && !o.config.empty());
+  if (read_weights) {
+    st::File file;
+    Status s = st::File::open(o.weights, &file);
+    if (!s.ok()) return s;
+    if (!(s = resolve_config(file, o.config, &config)).ok()) return s;
+    if (!(s = read_checkpoint(file, config, &weights)).ok()) return Status(s.code(), o.weights + ": " + s.message());
+  } else {
+    Status s = graph::load_config_file(o.config, &config);
+    if (!s.ok()) return s;
+  }
+
+  if (!o.darknet_img.empty() || !o.darknet_seg.empty()) {
+    if (!read_weights)
+      return Status(StatusCode::kInvalidArgument, "--darknet-img/--darknet-seg need --weights");
+    if (!o.darknet_seg.empty() && !config.use_seg)
+      return Status(StatusCode::kInvalidArgument,
+                    "--darknet-seg given but the config has use_seg = false (no sbae.vis_enc_seg)");
+    if (!o.darknet_img.empty()) {
+      Status s = load_darknet_weights(o.darknet_img, config, "sbae.vis_enc_img", &weights, nullptr);
+      if (!s.ok()) return s;
+    }
+    if (!o.darknet_seg.empty()) {
+      Status s = load_darknet_weights(o.darknet_seg, config, "sbae.vis_enc_seg", &weights, nullptr);
+      if (!s.ok()) return s;
+    }
+  }
+
+  Status s = graph::build_osmi3d_graph(config, read_weights ? &weights : nullptr, &g);
+  if (!s.ok()) return s;
+  weights.clear();  // the graph holds its own (folded) copies
+
+  GraphLifetimes lifetimes;
+  ArenaPlan plan;
+  if (!(s = plan_graph(g, &lifetimes, &plan)).ok()) return s;
+
+  ConvertSummary sum;
+  sum.params = g.param_count;
+  sum.macs = graph::graph_macs(g);
+  sum.arena_bytes = plan.arena_bytes;
+  sum.lower_bound_bytes = plan.lower_bound_bytes;
+  sum.ops = g.ops.size();
+  sum.tensors = g.tensors.size();
+  for (const graph::Tensor& t : g.tensors)
+    if (t.kind == graph::TensorKind::Weight)
+      sum.weights_bytes = format::align_up(sum.weights_bytes, format::kDataAlignment) + t.bytes();
+
+  if (!o.plan_only) {
+    SerializedModel model;
+    if (!(s = serialize_model(g, lifetimes, plan, &model)).ok()) return s;
+    if (!(s = write_container(o.output, model.flatbuffer.data(), model.flatbuffer.size(),
+                              model.data.data(), model.data.size())).ok())
+      return s;
+    sum.weights_bytes = model.data.size();
+    sum.file_bytes = format::align_up(format::kHeaderSize + model.flatbuffer.size(),
+                                      format::kDataAlignment) + model.data.size();
+  }
+  *summary = sum;
+  return Status::Ok();
+}
+
+std::string summary_line(const ConvertOptions& o, const ConvertSummary& s) {
+  char ratio[32];
+  std::snprintf(ratio, sizeof(ratio), "%.3f",
+                s.lower_bound_bytes ? static_cast<double>(s.arena_bytes) / s.lower_bound_bytes : 0.0);
+  std::string head = o.plan_only ? "plan only" : "wrote " + o.output;
+  return "osmi-convert: " + head + ": " + grouped(s.params) + " params, " + grouped(s.macs) +
+         " MACs, " + std::to_string(s.ops) + " ops, arena " + grouped(s.arena_bytes) +
+         " B vs lower bound " + grouped(s.lower_bound_bytes) + " B (" + ratio + "x), weights " +
+         grouped(s.weights_bytes) + " B";
+}
+
+}  // namespace osmi::convert

@@ -1,0 +1,41 @@
+// The osmi-convert pipeline (spec §16): checkpoint -> checks -> optional Darknet init -> graph
+// with folded BN -> memory plan -> .osmi file.
+#pragma once
+#include <cstdint>
+#include <string>
+
+#include "arena_planner.h"
+#include "graph/ir.h"
+#include "osmi/status.h"
+
+namespace osmi::convert {
+
+struct ConvertOptions {
+  std::string weights;      // safetensors checkpoint (required unless plan_only)
+  std::string config;       // config JSON; wins over the checkpoint metadata
+  std::string darknet_img;  // optional Darknet .weights for sbae.vis_enc_img
+  std::string darknet_seg;  // optional Darknet .weights for sbae.vis_enc_seg
+  std::string output;       // .osmi path (required unless plan_only)
+  bool plan_only = false;   // build from the config alone, plan, write nothing
+};
+
+struct ConvertSummary {
+  uint64_t params = 0;
+  uint64_t macs = 0;
+  uint64_t arena_bytes = 0;
+  uint64_t lower_bound_bytes = 0;
+  uint64_t weights_bytes = 0;
+  uint64_t file_bytes = 0;
+  size_t ops = 0;
+  size_t tensors = 0;
+};
+
+// Plans the graph's arena and checks the plan with the independent overlap checker.
+Status plan_graph(const graph::Graph& g, GraphLifetimes* lifetimes, ArenaPlan* plan);
+
+Status convert(const ConvertOptions& options, ConvertSummary* summary);
+
+// One-line human summary of a conversion.
+std::string summary_line(const ConvertOptions& options, const ConvertSummary& s);
+
+}  // namespace osmi::convert
