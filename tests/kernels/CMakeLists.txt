@@ -4,3 +4,27 @@ add_executable(osmi_kernels_test
   rasterize_test.cpp)
 target_link_libraries(osmi_kernels_test PRIVATE osmi_kernels GTest::gtest_main)
 gtest_discover_tests(osmi_kernels_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
+
+# Per-module parity against PyTorch / POT goldens (spec §13). Committed goldens always run; with
+# torch present, a second pair of tests regenerates them under a different seed into the build
+# tree and runs the same comparison there, so the check is live against the installed PyTorch.
+add_executable(osmi_module_parity_test module_parity_test.cpp)
+target_link_libraries(osmi_module_parity_test PRIVATE osmi_kernels osmi_safetensors
+                      GTest::gtest_main)
+target_compile_definitions(osmi_module_parity_test PRIVATE
+                           OSMI_MODULE_GOLDENS_DEFAULT="${OSMI_TEST_DATA}/modules")
+gtest_discover_tests(osmi_module_parity_test TEST_PREFIX "kernels.parity." DISCOVERY_TIMEOUT 30)
+
+if(OSMI_HAVE_TORCH)
+  set(OSMI_PARITY_SEED 1 CACHE STRING "Seed of the live PyTorch module goldens (committed use 0)")
+  set(live_dir ${CMAKE_CURRENT_BINARY_DIR}/modules_live)
+  add_test(NAME kernels.parity_live.generate
+           COMMAND ${OSMI_PYTHON} ${PROJECT_SOURCE_DIR}/tests/python/gen_module_goldens.py
+                   --seed ${OSMI_PARITY_SEED} --out ${live_dir})
+  set_tests_properties(kernels.parity_live.generate PROPERTIES
+                       FIXTURES_SETUP osmi_kernels_live_goldens TIMEOUT 120)
+  add_test(NAME kernels.parity_live.compare COMMAND osmi_module_parity_test)
+  set_tests_properties(kernels.parity_live.compare PROPERTIES
+                       FIXTURES_REQUIRED osmi_kernels_live_goldens
+                       ENVIRONMENT "OSMI_MODULE_GOLDENS=${live_dir}")
+endif()
