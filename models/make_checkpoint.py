@@ -7,9 +7,9 @@ Why the weights look the way they do:
 * Convs are He-scaled (std sqrt(2/fan_in), LeakyReLU), Linears std 1/sqrt(fan_in), so the transformer
   parts keep O(1) activations; norms get gamma ~ U(0.75, 1.25), beta ~ N(0, 0.1); biases ~ N(0, 0.05).
 * BatchNorm running statistics are non-trivial so that BN folding is really exercised, but they are
-  calibrated: a forward pass on one random input (synthetic.py, seed+1) measures each BN's input channel
-  mean mu and variance s2, and the file stores running_mean = mu + 0.1*s*N(0,1) and
-  running_var = s2*U(0.5, 1.5). Pure random stats (mean ~ N(0,0.1), var ~ U(0.5,1.5)) would let the
+  calibrated: a forward pass on two random inputs (synthetic.py, seeds seed+1 and seed+2) measures each
+  BN's input channel mean mu and variance s2 (floored at 0.1 x the layer's mean variance), and the file
+  stores running_mean = mu + 0.1*s*N(0,1) and running_var = s2*U(0.5, 1.5). Pure random stats (mean ~ N(0,0.1), var ~ U(0.5,1.5)) would let the
   activations grow or vanish geometrically over the 58 convs and the residual stacks; with calibration
   every BN output stays O(1) at any depth.
 * OTVP attention q/k weights get a gain of 3 and the vertex head is recentred and rescaled on the same
@@ -31,6 +31,7 @@ from safetensors_io import SafetensorsError, write_streaming
 from synthetic import model_kwargs, random_inputs
 
 QK_GAIN = 3.0
+CALIB_BATCH = 2  # statistics over two different inputs, so the scales hold for inputs not seen here
 DTYPE_NAMES = {"f32": "F32", "f16": "F16", "bf16": "BF16"}
 
 
@@ -70,12 +71,21 @@ def _init_tensor(name: str, shape, gen: torch.Generator) -> torch.Tensor:
     raise AssertionError(f"no init rule for '{name}' {list(shape)}")
 
 
+def calibration_batch(cfg: Config, seed: int) -> dict:
+    """CALIB_BATCH random inputs (seeds seed+1, seed+2, ...) stacked along the batch axis."""
+    parts = [model_kwargs(random_inputs(cfg, seed + 1 + i)) for i in range(CALIB_BATCH)]
+    return {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
+
+
 def _calibrate_bn(model: OSMI3D, cfg: Config, seed: int, gen: torch.Generator) -> None:
     """Set each BN's running stats from the statistics of its actual input, perturbed (see module doc)."""
     def pre_hook(bn: nn.BatchNorm2d, args):
         x = args[0]
         mu = x.mean(dim=(0, 2, 3))
-        var = x.var(dim=(0, 2, 3), unbiased=False).clamp_min(1e-4)
+        var = x.var(dim=(0, 2, 3), unbiased=False)
+        # Channels that are nearly constant on the calibration images would be amplified enormously on
+        # other images; a floor relative to the layer's typical variance keeps every channel O(1).
+        var = torch.maximum(var, 0.1 * var.mean()).clamp_min(1e-6)
         c = mu.numel()
         bn.running_mean.copy_(mu + 0.1 * var.sqrt() * torch.randn(c, generator=gen))
         bn.running_var.copy_(var * (0.5 + torch.rand(c, generator=gen)))
@@ -83,22 +93,23 @@ def _calibrate_bn(model: OSMI3D, cfg: Config, seed: int, gen: torch.Generator) -
     hooks = [m.register_forward_pre_hook(pre_hook) for m in model.modules() if isinstance(m, nn.BatchNorm2d)]
     try:
         with torch.no_grad():
-            model(**model_kwargs(random_inputs(cfg, seed + 1)))
+            model(**calibration_batch(cfg, seed))
     finally:
         for h in hooks:
             h.remove()
 
 
 def _calibrate_vertex_head(model: OSMI3D, cfg: Config, seed: int, gen: torch.Generator) -> None:
-    """Rescale the random vertex head so its logits have mean ~N(0, 0.3) and spread 1 over the queries.
+    """Rescale the random vertex head so its logits have mean ~N(0, 0.3) and spread 1 over the queries
+    of the calibration inputs (spread measured over inputs and queries together).
 
     With random weights the decoder output T is dominated by a query-independent component; projected
     as is, all 10 vertices land on one point near a corner and the §10 mask is empty. Centring on that
     component and normalising the per-query spread gives a polygon with area that moves with the input.
     """
     with torch.no_grad():
-        _, dbg = model(**model_kwargs(random_inputs(cfg, seed + 1)), return_intermediates=True)
-        t = dbg["T"][0]                                           # [N_q, d]
+        _, dbg = model(**calibration_batch(cfg, seed), return_intermediates=True)
+        t = dbg["T"].reshape(-1, cfg.d)                           # [CALIB_BATCH * N_q, d]
         head = model.otvp.vertex_head
         logits = t @ head.weight.T                                # [N_q, 2]
         spread = logits.std(dim=0, unbiased=False).clamp_min(1e-6)
