@@ -10,6 +10,7 @@
 #include "cli/commands.h"
 #include "io/image_io.h"
 #include "io/npy.h"
+#include "io/ply.h"
 #include "osmi/kernels/reference.h"
 #include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
@@ -96,10 +97,11 @@ int cmd_run(const std::vector<std::string>& argv) {
     throw ArgError("this model was built with use_vci=false and takes no --vci/--description");
   }
   if (cfg.use_ova()) {
-    if (args.has("--points") || args.has("--camera"))
-      throw ArgError("--points/--camera: point-cloud input is not supported by this build yet; pass --ova FEATS.npy ([" +
-                     std::to_string(cfg.n_near()) + "," + std::to_string(cfg.d_os()) + "])");
-    if (!args.has("--ova")) throw ArgError("--ova FEATS.npy is required by this model ([" + std::to_string(cfg.n_near()) + "," + std::to_string(cfg.d_os()) + "])");
+    if (args.has("--points") != args.has("--camera")) throw ArgError("--points and --camera go together");
+    if (args.has("--camera")) parse_triple("--camera", args.str("--camera"));  // fail before any work
+    if (!args.has("--ova") && !args.has("--points"))
+      throw ArgError("this model needs OVA features: --ova FEATS.npy ([" + std::to_string(cfg.n_near()) + "," +
+                     std::to_string(cfg.d_os()) + "]) or --points CLOUD.ply --camera X,Y,Z");
   } else if (args.has("--ova") || args.has("--points")) {
     throw ArgError("this model was built with use_ova=false and takes no --ova/--points");
   }
@@ -120,7 +122,21 @@ int cmd_run(const std::vector<std::string>& argv) {
   std::vector<float> llp = load_features("--llp", args.str("--llp"), 1, cfg.d_llp());
   std::vector<float> vci, ova;
   if (cfg.use_vci()) vci = load_features("--vci", args.str("--vci"), 1, cfg.d_vci());
-  if (cfg.use_ova()) ova = load_features("--ova", args.str("--ova"), cfg.n_near(), cfg.d_os());
+  std::string ova_provider = "unused";
+  size_t cloud_points = 0;
+  if (cfg.use_ova() && args.has("--ova")) {
+    ova = load_features("--ova", args.str("--ova"), cfg.n_near(), cfg.d_os());
+    ova_provider = "npy";
+  } else if (cfg.use_ova()) {
+    const std::vector<double> cam = parse_triple("--camera", args.str("--camera"));
+    io::PlyNearest near;
+    Status ps = io::read_ply_nearest(args.str("--points"), cam.data(), static_cast<size_t>(cfg.n_near()),
+                                     static_cast<size_t>(cfg.d_os()), &near);
+    if (!ps.ok()) throw ArgError("--points " + ps.message());
+    ova = std::move(near.features);
+    cloud_points = near.num_points;
+    ova_provider = "ply_nearest";
+  }
 
   SessionOptions so;
   so.threads = threads;
@@ -185,7 +201,8 @@ int cmd_run(const std::vector<std::string>& argv) {
                         {"providers", {{"seg", cfg.use_seg() ? "file" : "unused"},
                                        {"llp", "npy"},
                                        {"vci", cfg.use_vci() ? "npy" : "unused"},
-                                       {"ova", cfg.use_ova() ? "npy" : "unused"}}}};
+                                       {"ova", ova_provider}}}};
+    if (cloud_points) j["point_cloud_points"] = cloud_points;
     if (want_mask) {
       size_t area = 0;
       for (uint8_t m : mask) area += m != 0;
