@@ -17,3 +17,11 @@ if(OSMI_XXHASH_RC EQUAL 0)
 else()
   message(STATUS "osmi: python3 has no xxhash module; runtime.xxh64_vs_python skipped")
 endif()
+
+# Builds test models in memory (FlatBufferBuilder + container writer).
+add_library(osmi_test_graph_builder STATIC graph_builder.cpp)
+target_link_libraries(osmi_test_graph_builder PUBLIC osmi_runtime)
+
+add_executable(osmi_runtime_session_tests session_test.cpp)
+target_link_libraries(osmi_runtime_session_tests PRIVATE osmi_test_graph_builder GTest::gtest GTest::gtest_main)
+gtest_discover_tests(osmi_runtime_session_tests TEST_PREFIX "runtime.")
