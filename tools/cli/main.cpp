@@ -13,7 +13,8 @@ void usage() {
                "  info M.osmi [--json]\n"
                "  run --model M.osmi --image IMG.png [--seg SEG.png] --llp H.npy [--vci H.npy]\n"
                "      [--ova FEATS.npy] [--threads N] [--budget-ms B] [--mask OUT.png] [--overlay OUT.png] [--json]\n"
-               "  ot --source S.npy --target T.npy [--reg E] [--max-iters N] [--tol T] [--json]\n");
+               "  ot --source S.npy --target T.npy [--reg E] [--max-iters N] [--tol T] [--json]\n"
+               "  bench --model M.osmi [--iters N] [--warmup N] [--threads N] [--budget-ms B] [--rate HZ] [--json]\n");
 }
 }  // namespace
 
@@ -32,7 +33,8 @@ int main(int argc, char** argv) {
     if (cmd == "info") return osmi::cli::cmd_info(args);
     if (cmd == "run") return osmi::cli::cmd_run(args);
     if (cmd == "ot") return osmi::cli::cmd_ot(args);
-    std::fprintf(stderr, "osmi: unknown command '%s' (try: info, run, ot)\n", cmd.c_str());
+    if (cmd == "bench") return osmi::cli::cmd_bench(args);
+    std::fprintf(stderr, "osmi: unknown command '%s' (try: info, run, ot, bench)\n", cmd.c_str());
     return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "osmi %s: %s\n", cmd.c_str(), e.what());
