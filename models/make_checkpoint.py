@@ -12,7 +12,7 @@ Why the weights look the way they do:
   stores running_mean = mu + 0.1*s*N(0,1) and running_var = s2*U(0.5, 1.5). Pure random stats (mean ~ N(0,0.1), var ~ U(0.5,1.5)) would let the
   activations grow or vanish geometrically over the 58 convs and the residual stacks; with calibration
   every BN output stays O(1) at any depth.
-* OTVP attention q/k weights get a gain of 3 and the vertex head is recentred and rescaled on the same
+* OTVP attention q/k weights get a gain of 6 and the vertex head is recentred and rescaled on the same
   calibration input (see _calibrate_vertex_head), so the 10 vertices are spread over (0,1)^2, the mask
   is not empty, and the output depends on the input.
 * num_batches_tracked is stored as I64 0; the config JSON goes into __metadata__["config"].
@@ -30,7 +30,8 @@ from osmi3d import OSMI3D
 from safetensors_io import SafetensorsError, write_streaming
 from synthetic import model_kwargs, random_inputs
 
-QK_GAIN = 3.0
+QK_GAIN = 6.0
+VERTEX_LOGIT_SPREAD = 0.8  # sigmoid(±2 x 0.8) keeps nearly all vertices inside (0.15, 0.85)
 CALIB_BATCH = 2  # statistics over two different inputs, so the scales hold for inputs not seen here
 DTYPE_NAMES = {"f32": "F32", "f16": "F16", "bf16": "BF16"}
 
@@ -100,7 +101,7 @@ def _calibrate_bn(model: OSMI3D, cfg: Config, seed: int, gen: torch.Generator) -
 
 
 def _calibrate_vertex_head(model: OSMI3D, cfg: Config, seed: int, gen: torch.Generator) -> None:
-    """Rescale the random vertex head so its logits have mean ~N(0, 0.3) and spread 1 over the queries
+    """Rescale the random vertex head so its logits have mean ~N(0, 0.3) and spread 0.8 over the queries
     of the calibration inputs (spread measured over inputs and queries together).
 
     With random weights the decoder output T is dominated by a query-independent component; projected
@@ -113,7 +114,7 @@ def _calibrate_vertex_head(model: OSMI3D, cfg: Config, seed: int, gen: torch.Gen
         head = model.otvp.vertex_head
         logits = t @ head.weight.T                                # [N_q, 2]
         spread = logits.std(dim=0, unbiased=False).clamp_min(1e-6)
-        head.weight.div_(spread[:, None])
+        head.weight.mul_(VERTEX_LOGIT_SPREAD / spread[:, None])
         centre = (t.mean(dim=0) @ head.weight.T)
         head.bias.copy_(-centre + 0.3 * torch.randn(2, generator=gen))
 
