@@ -25,3 +25,7 @@ target_link_libraries(osmi_test_graph_builder PUBLIC osmi_runtime)
 add_executable(osmi_runtime_session_tests session_test.cpp)
 target_link_libraries(osmi_runtime_session_tests PRIVATE osmi_test_graph_builder GTest::gtest GTest::gtest_main)
 gtest_discover_tests(osmi_runtime_session_tests TEST_PREFIX "runtime.")
+
+add_executable(osmi_runtime_loader_tests loader_test.cpp)
+target_link_libraries(osmi_runtime_loader_tests PRIVATE osmi_test_graph_builder GTest::gtest GTest::gtest_main)
+gtest_discover_tests(osmi_runtime_loader_tests TEST_PREFIX "runtime.")

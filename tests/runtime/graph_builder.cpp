@@ -321,18 +321,14 @@ void GraphBuilder::plan() {
     }
   }
   arena_bytes = arena;
+  data_bytes = data;
   planned_ = true;
 }
 
 std::vector<uint8_t> GraphBuilder::finish() {
   if (!planned_) plan();
-  uint64_t data_size = 0;
-  for (const TensorSpec& t : tensors) {
-    if (t.kind == fb::TensorKind::Weight) {
-      data_size = std::max<uint64_t>(data_size, t.offset + t.values.size() * 4);
-    }
-  }
-  std::vector<uint8_t> data(data_size, 0);
+  // Weights moved past data_bytes by a test are not copied: the section keeps its planned size.
+  std::vector<uint8_t> data(data_bytes, 0);
   flatbuffers::FlatBufferBuilder f;
   std::vector<flatbuffers::Offset<fb::Tensor>> ts;
   for (const TensorSpec& t : tensors) {

@@ -88,6 +88,7 @@ class GraphBuilder {
   std::vector<int32_t> model_inputs, model_outputs;
   uint32_t schema_version = format::kSchemaVersion;
   uint64_t arena_bytes = 0;
+  uint64_t data_bytes = 0;  // weights section size, fixed by plan()
   uint32_t alignment = 64;
 
   const std::vector<int64_t>& shape(int t) const { return tensors[t].shape; }
