@@ -1,0 +1,142 @@
+// Darknet .weights loading (spec §7), on files the test writes: header version rule, walk order,
+// per-conv field order, short files, unknown versions, trailing floats.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <fstream>
+
+#include "darknet_weights.h"
+#include "graph/weight_spec.h"
+#include "test_util.h"
+
+namespace osmi::convert {
+namespace {
+
+using graph::ConvModuleSpec;
+
+std::vector<unsigned char> header(int32_t major, int32_t minor, int32_t revision, bool seen64) {
+  std::vector<unsigned char> h(seen64 ? 20 : 16, 0);
+  std::memcpy(h.data(), &major, 4);
+  std::memcpy(h.data() + 4, &minor, 4);
+  std::memcpy(h.data() + 8, &revision, 4);
+  h[12] = 0x2a;  // some `seen` count
+  return h;
+}
+
+// Body of `convs` convs whose float k has value `base + k` (exact in float32 for small k), plus
+// `extra` trailing floats.
+std::vector<unsigned char> body(const std::vector<ConvModuleSpec>& convs, size_t count, size_t extra) {
+  size_t n = extra;
+  for (size_t i = 0; i < count; ++i)
+    n += 4 * convs[i].cout + size_t(convs[i].cout) * convs[i].cin * convs[i].k * convs[i].k;
+  std::vector<float> v(n);
+  for (size_t k = 0; k < n; ++k) v[k] = static_cast<float>(k % 100000) * 0.5f;
+  std::vector<unsigned char> b(n * 4);
+  std::memcpy(b.data(), v.data(), b.size());
+  return b;
+}
+
+class DarknetTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    c_ = testing::load_named_config("tiny");
+    convs_ = graph::darknet_convs(c_, "sbae.vis_enc_img");
+    for (const graph::WeightSpec& w : graph::expected_weights(c_))
+      weights_[w.name] = std::vector<float>(static_cast<size_t>(w.numel()), -7.f);
+  }
+  Status load(const std::vector<unsigned char>& file, int* loaded) {
+    return load_darknet_buffer(file.data(), file.size(), "d.weights", c_, "sbae.vis_enc_img",
+                               &weights_, loaded);
+  }
+  graph::ModelConfig c_;
+  std::vector<ConvModuleSpec> convs_;
+  graph::WeightMap weights_;
+};
+
+TEST_F(DarknetTest, FullFileFieldOrderAndTrailingFloats) {
+  std::vector<unsigned char> f = header(0, 2, 0, true);
+  const std::vector<unsigned char> b = body(convs_, convs_.size(), 1000);
+  f.insert(f.end(), b.begin(), b.end());
+  int loaded = 0;
+  Status s = load(f, &loaded);
+  ASSERT_TRUE(s.ok()) << s.message();
+  EXPECT_EQ(loaded, static_cast<int>(convs_.size()));
+  // conv 0 (3 -> 1 for tiny): bias, scale, mean, var, then the 27 weights.
+  const std::string p0 = convs_[0].path;
+  EXPECT_EQ(weights_.at(p0 + ".bn.bias"), (std::vector<float>{0.f}));
+  EXPECT_EQ(weights_.at(p0 + ".bn.weight"), (std::vector<float>{0.5f}));
+  EXPECT_EQ(weights_.at(p0 + ".bn.running_mean"), (std::vector<float>{1.f}));
+  EXPECT_EQ(weights_.at(p0 + ".bn.running_var"), (std::vector<float>{1.5f}));
+  EXPECT_EQ(weights_.at(p0 + ".conv.weight").front(), 2.f);
+  EXPECT_EQ(weights_.at(p0 + ".conv.weight").back(), 15.f);  // float 30
+  // conv 1 starts at float 31.
+  EXPECT_EQ(weights_.at(convs_[1].path + ".bn.bias").front(), 15.5f);
+  // The other encoder is untouched.
+  EXPECT_EQ(weights_.at("sbae.vis_enc_seg.darknet.0.bn.bias"), (std::vector<float>{-7.f}));
+}
+
+TEST_F(DarknetTest, OldHeaderHasInt32Seen) {
+  std::vector<unsigned char> f = header(0, 1, 0, false);  // 0*10+1 < 2: 4-byte seen
+  const std::vector<unsigned char> b = body(convs_, convs_.size(), 0);
+  f.insert(f.end(), b.begin(), b.end());
+  ASSERT_TRUE(load(f, nullptr).ok());
+  EXPECT_EQ(weights_.at(convs_[0].path + ".bn.weight"), (std::vector<float>{0.5f}));
+}
+
+TEST_F(DarknetTest, BackboneOnlyFileKeepsHeadConvs) {
+  const int backbone = graph::darknet_backbone_conv_count(c_);
+  std::vector<unsigned char> f = header(0, 2, 5, true);
+  std::vector<unsigned char> b = body(convs_, backbone, 0);
+  f.insert(f.end(), b.begin(), b.end());
+  f.insert(f.end(), {1, 2, 3, 4, 5, 6, 7, 8});  // a partial head conv: ignored
+  int loaded = 0;
+  ASSERT_TRUE(load(f, &loaded).ok());
+  EXPECT_EQ(loaded, backbone);
+  EXPECT_NE(weights_.at(convs_[backbone - 1].path + ".conv.weight").front(), -7.f);
+  for (size_t i = backbone; i < convs_.size(); ++i)
+    EXPECT_EQ(weights_.at(convs_[i].path + ".bn.bias").front(), -7.f) << convs_[i].path;
+}
+
+TEST_F(DarknetTest, ShortFileIsAnError) {
+  const int backbone = graph::darknet_backbone_conv_count(c_);
+  std::vector<unsigned char> f = header(0, 2, 0, true);
+  std::vector<unsigned char> b = body(convs_, backbone - 1, 3);
+  f.insert(f.end(), b.begin(), b.end());
+  Status s = load(f, nullptr);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.message().rfind("d.weights: ends inside conv " + std::to_string(backbone - 1) + " (" +
+                                  convs_[backbone - 1].path + ") of the " +
+                                  std::to_string(backbone) + " backbone convs",
+                              0),
+            0u)
+      << s.message();
+  EXPECT_FALSE(load(header(0, 2, 0, true), nullptr).ok());
+  EXPECT_EQ(load({1, 2, 3}, nullptr).message(), "d.weights: too short for a Darknet header (3 bytes)");
+}
+
+TEST_F(DarknetTest, UnknownVersionIsAnError) {
+  std::vector<unsigned char> f = header(1000, 2, 0, true);
+  const std::vector<unsigned char> b = body(convs_, convs_.size(), 0);
+  f.insert(f.end(), b.begin(), b.end());
+  EXPECT_EQ(load(f, nullptr).message(), "d.weights: unknown Darknet weights version 1000.2.0");
+  std::memcpy(f.data() + 4, "\xff\xff\xff\xff", 4);
+  EXPECT_FALSE(load(f, nullptr).ok());
+}
+
+TEST_F(DarknetTest, NonFiniteValueIsAnError) {
+  std::vector<unsigned char> f = header(0, 2, 0, true);
+  std::vector<unsigned char> b = body(convs_, convs_.size(), 0);
+  const float nan = std::nanf("");
+  std::memcpy(b.data() + 4 * 40, &nan, 4);  // inside conv 1
+  f.insert(f.end(), b.begin(), b.end());
+  EXPECT_EQ(load(f, nullptr).message(),
+            "d.weights: non-finite value in conv 1 (" + convs_[1].path + ")");
+}
+
+TEST_F(DarknetTest, MissingFileIsAnError) {
+  Status s = load_darknet_weights("/nonexistent/x.weights", c_, "sbae.vis_enc_img", &weights_, nullptr);
+  EXPECT_EQ(s.message(), "/nonexistent/x.weights: cannot open Darknet weights file");
+}
+
+}  // namespace
+}  // namespace osmi::convert
