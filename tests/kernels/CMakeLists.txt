@@ -28,3 +28,9 @@ if(OSMI_HAVE_TORCH)
                        FIXTURES_REQUIRED osmi_kernels_live_goldens
                        ENVIRONMENT "OSMI_MODULE_GOLDENS=${live_dir}")
 endif()
+
+# Memory contract (no allocation, stays inside output + scratch): its own binary because it
+# replaces the global operator new.
+add_executable(osmi_kernels_contract_test scratch_contract_test.cpp)
+target_link_libraries(osmi_kernels_contract_test PRIVATE osmi_kernels GTest::gtest_main)
+gtest_discover_tests(osmi_kernels_contract_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
