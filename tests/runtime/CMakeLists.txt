@@ -29,3 +29,8 @@ gtest_discover_tests(osmi_runtime_session_tests TEST_PREFIX "runtime.")
 add_executable(osmi_runtime_loader_tests loader_test.cpp)
 target_link_libraries(osmi_runtime_loader_tests PRIVATE osmi_test_graph_builder GTest::gtest GTest::gtest_main)
 gtest_discover_tests(osmi_runtime_loader_tests TEST_PREFIX "runtime.")
+
+# Its own binary: it replaces the global allocation functions to count allocations.
+add_executable(osmi_runtime_no_alloc_tests no_alloc_test.cpp)
+target_link_libraries(osmi_runtime_no_alloc_tests PRIVATE osmi_test_graph_builder GTest::gtest GTest::gtest_main)
+gtest_discover_tests(osmi_runtime_no_alloc_tests TEST_PREFIX "runtime.")

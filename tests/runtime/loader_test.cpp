@@ -365,6 +365,14 @@ TEST(Loader, FileErrors) {
   EXPECT_EQ(s.message(), "model buffer is not 64-byte aligned");
 }
 
+// A flipped arena_bytes can ask for gigabytes, which create() would legitimately allocate and
+// zero; the test only runs models whose arena stays near the original's size.
+void run_if_small(const Model& m) {
+  if (m.arena_bytes() > (1u << 20)) return;
+  std::unique_ptr<Session> s;
+  if (Session::create(m, {}, &s).ok()) (void)s->run();
+}
+
 // With the checksum off, every single-byte flip of the FlatBuffer and random garbage behind a
 // valid header must give either a clean error or a model that runs: never a crash (run this
 // binary under the asan preset to make "never" mean something).
@@ -383,8 +391,7 @@ TEST(Loader, StructuralChecksSurviveGarbageWithoutChecksum) {
         continue;
       }
       ++accepted;
-      std::unique_ptr<Session> s;
-      if (Session::create(*li.model, {}, &s).ok()) (void)s->run();
+      run_if_small(*li.model);
     }
   }
   EXPECT_GT(rejected, 0);
@@ -394,10 +401,7 @@ TEST(Loader, StructuralChecksSurviveGarbageWithoutChecksum) {
     const size_t n = 1 + rng() % 64;
     for (size_t i = 0; i < n; ++i) bad[64 + rng() % (h.data_offset - 64)] = static_cast<uint8_t>(rng());
     LoadedImage li = load_image(bad, false);
-    if (li.status.ok()) {
-      std::unique_ptr<Session> s;
-      if (Session::create(*li.model, {}, &s).ok()) (void)s->run();
-    }
+    if (li.status.ok()) run_if_small(*li.model);
   }
   for (int trial = 0; trial < 100; ++trial) {  // all-random FlatBuffer behind a valid header
     auto bad = image;
