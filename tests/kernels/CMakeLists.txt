@@ -20,7 +20,7 @@ if(OSMI_HAVE_TORCH)
   set(live_dir ${CMAKE_CURRENT_BINARY_DIR}/modules_live)
   add_test(NAME kernels.parity_live.generate
            COMMAND ${OSMI_PYTHON} ${PROJECT_SOURCE_DIR}/tests/python/gen_module_goldens.py
-                   --seed ${OSMI_PARITY_SEED} --out ${live_dir})
+                   --seed ${OSMI_PARITY_SEED} --large --out ${live_dir})
   set_tests_properties(kernels.parity_live.generate PROPERTIES
                        FIXTURES_SETUP osmi_kernels_live_goldens TIMEOUT 120)
   add_test(NAME kernels.parity_live.compare COMMAND osmi_module_parity_test)

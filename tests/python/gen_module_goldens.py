@@ -266,7 +266,7 @@ def sinkhorn_case(n1, n2, rng):
     return t, meta
 
 
-def build_cases(seed: int):
+def build_cases(seed: int, large: bool):
     enc_cls, dec_cls, pos_source = position_layers()
     cases = [
         ("conv_k3s1", lambda: conv_case(3, 4, 3, 1, 7, 6)),
@@ -289,6 +289,16 @@ def build_cases(seed: int):
         ("posenc_demo", lambda: posenc_case(4, 4, 32)),
         ("posenc_rect", lambda: posenc_case(3, 5, 16)),
     ]
+    if large:  # paper-width OTVP layers and demo-width SBAE/conv shapes; too big to commit
+        cases += [
+            ("large_conv_k3s2", lambda: conv_case(32, 64, 3, 2, 31, 32)),
+            ("large_groupnorm", lambda: groupnorm_case(256, 32, 15, 20)),
+            ("large_mha_e256", lambda: mha_case(256, 8, 10, 300, True)),
+            ("large_encoder_pos_e256", lambda: encoder_case(256, 8, 1024, 300, True, enc_cls)),
+            ("large_decoder_pos_e256", lambda: decoder_case(256, 8, 1024, 10, 300, True, dec_cls)),
+            ("large_decoder_sbae_demo", lambda: decoder_case(256, 8, 128, 16, 1, False, dec_cls)),
+            ("large_posenc_paper", lambda: posenc_case(15, 20, 128)),
+        ]
     rng = np.random.default_rng(seed)
     sizes = [(10, 10)] * 4 + [(10, 7)] * 3 + [(3, 10)] * 3
     for i, (n1, n2) in enumerate(sizes):
@@ -300,10 +310,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=DEFAULT_OUT, help="output directory (created)")
     ap.add_argument("--seed", type=int, default=0, help="base seed (cases use seed*1000 + index)")
+    ap.add_argument("--large", action="store_true",
+                    help="also write model-width cases (MBs; for the live test, not for committing)")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     torch.set_num_threads(1)
-    cases, pos_source = build_cases(args.seed)
+    cases, pos_source = build_cases(args.seed, args.large)
     with torch.no_grad():
         for index, (name, make) in enumerate(cases):
             torch.manual_seed(args.seed * 1000 + index)
