@@ -7,9 +7,9 @@ Why the weights look the way they do:
 * Convs are He-scaled (std sqrt(2/fan_in), LeakyReLU), Linears std 1/sqrt(fan_in), so the transformer
   parts keep O(1) activations; norms get gamma ~ U(0.75, 1.25), beta ~ N(0, 0.1); biases ~ N(0, 0.05).
 * BatchNorm running statistics are non-trivial so that BN folding is really exercised, but they are
-  calibrated: a forward pass on two random inputs (synthetic.py, seeds seed+1 and seed+2) measures each
-  BN's input channel mean mu and variance s2 (floored at 0.1 x the layer's mean variance), and the file
-  stores running_mean = mu + 0.1*s*N(0,1) and running_var = s2*U(0.5, 1.5). Pure random stats (mean ~ N(0,0.1), var ~ U(0.5,1.5)) would let the
+  calibrated: a forward pass on four random inputs (synthetic.py, seeds seed+1 .. seed+4) measures each
+  BN's input channel means mu_c and the layer's mean channel variance s2, and the file stores
+  running_mean = mu_c + 0.1*s*N(0,1) and running_var = s2*U(0.5, 1.5) per channel. Pure random stats (mean ~ N(0,0.1), var ~ U(0.5,1.5)) would let the
   activations grow or vanish geometrically over the 58 convs and the residual stacks; with calibration
   every BN output stays O(1) at any depth.
 * OTVP attention q/k weights get a gain of 6 and the vertex head is recentred and rescaled on the same
@@ -32,7 +32,7 @@ from synthetic import model_kwargs, random_inputs
 
 QK_GAIN = 6.0
 VERTEX_LOGIT_SPREAD = 0.8  # sigmoid(±2 x 0.8) keeps nearly all vertices inside (0.15, 0.85)
-CALIB_BATCH = 2  # statistics over two different inputs, so the scales hold for inputs not seen here
+CALIB_BATCH = 4  # statistics over four different inputs, so the scales hold for inputs not seen here
 DTYPE_NAMES = {"f32": "F32", "f16": "F16", "bf16": "BF16"}
 
 
@@ -83,10 +83,10 @@ def _calibrate_bn(model: OSMI3D, cfg: Config, seed: int, gen: torch.Generator) -
     def pre_hook(bn: nn.BatchNorm2d, args):
         x = args[0]
         mu = x.mean(dim=(0, 2, 3))
-        var = x.var(dim=(0, 2, 3), unbiased=False)
-        # Channels that are nearly constant on the calibration images would be amplified enormously on
-        # other images; a floor relative to the layer's typical variance keeps every channel O(1).
-        var = torch.maximum(var, 0.1 * var.mean()).clamp_min(1e-6)
+        # One variance for the whole layer (the mean of the channel variances), not one per channel:
+        # a channel that happens to be nearly constant on the calibration images would otherwise get
+        # a huge gain, and over 58 convs those gains compound on any other input.
+        var = x.var(dim=(0, 2, 3), unbiased=False).mean().clamp_min(1e-6)
         c = mu.numel()
         bn.running_mean.copy_(mu + 0.1 * var.sqrt() * torch.randn(c, generator=gen))
         bn.running_var.copy_(var * (0.5 + torch.rand(c, generator=gen)))

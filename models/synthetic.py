@@ -31,7 +31,8 @@ def random_images(cfg: Config, rng: np.random.Generator) -> Dict[str, np.ndarray
     """uint8 H x W x 3 RGB frames: 'img' (camera-like) and 'seg' (label image)."""
     out = {"img_u8": _rect_image(rng, cfg.H, cfg.W, rng.integers(0, 256, size=3), 6, 12.0)}
     if cfg.use_seg:
-        out["seg_u8"] = _rect_image(rng, cfg.H, cfg.W, (0, 0, 0), 5, 0.0)
+        # SAM's automatic masks cover most of a frame: many flat masks, the background black.
+        out["seg_u8"] = _rect_image(rng, cfg.H, cfg.W, (0, 0, 0), 12, 0.0)
     return out
 
 
