@@ -23,6 +23,8 @@ void rasterize_polygon_evenodd(int n, const double* xy, int h, int w, uint8_t* m
       const int j = (i + 1 == n) ? 0 : i + 1;  // closing edge p(n-1) -> p0
       const double xa = xy[2 * i], ya = xy[2 * i + 1];
       const double xb = xy[2 * j], yb = xy[2 * j + 1];
+      // The spec's operation order (as in models/raster.py): xa + ((y - ya) * (xb - xa)) / (yb - ya).
+      // The add takes a quotient, so FMA contraction cannot change the result on any target.
       if ((ya > y) != (yb > y)) crossings[count++] = xa + (y - ya) * (xb - xa) / (yb - ya);
     }
     if (count == 0) continue;

@@ -351,3 +351,27 @@ TEST(ModuleParity, SinkhornLogMatchesPot) {
         << "marginal error " << r.marginal_error << " vs POT " << err;
   }
 }
+
+TEST(ModuleParity, RasteriserMasksAreBitIdenticalToThePythonSide) {
+  for (const auto& g : load_kind("raster")) {
+    SCOPED_TRACE(g.path);
+    const int h = g.i("h"), w = g.i("w"), n = g.i("n");
+    const auto uv = g.f64("in.uv", {n, 2});
+    const auto ref = g.f32("out", {h, w});
+    ASSERT_FALSE(HasFailure());
+    // Spec §10.1 in float64: x = u * W, y = v * H.
+    std::vector<double> xy(2 * n), scratch(n);
+    for (int i = 0; i < n; ++i) {
+      xy[2 * i] = uv[2 * i] * double(w);
+      xy[2 * i + 1] = uv[2 * i + 1] * double(h);
+    }
+    std::vector<uint8_t> mask(static_cast<size_t>(h) * w);
+    k::rasterize_polygon_evenodd(n, xy.data(), h, w, mask.data(), scratch.data());
+    int mismatches = 0, on = 0;
+    for (size_t i = 0; i < mask.size(); ++i) {
+      mismatches += (mask[i] == 255) != (ref[i] == 1.0f);
+      on += mask[i] == 255;
+    }
+    EXPECT_EQ(mismatches, 0) << "of " << mask.size() << " pixels (" << on << " on)";
+  }
+}

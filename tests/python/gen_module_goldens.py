@@ -266,6 +266,35 @@ def sinkhorn_case(n1, n2, rng):
     return t, meta
 
 
+def raster_case(h, w, n, snap, rng):
+    """Spec §10 vertices -> mask through models/raster.py (the PyTorch side's post-processing),
+    else the crossing-number definition written here. Mask stored as F32 0/1."""
+    uv = rng.uniform(-0.05, 1.05, size=(n, 2))
+    if snap:  # vertices on the half-pixel lattice: crossings land exactly on pixel centres
+        uv[:, 0] = np.round(uv[:, 0] * w * 2) / (2 * w)
+        uv[:, 1] = np.round(uv[:, 1] * h * 2) / (2 * h)
+    sys.path.insert(0, os.path.join(REPO, "models"))
+    try:
+        import raster
+        mask, source = raster.vertices_to_mask(uv, h, w), "models/raster.py"
+    except ImportError:
+        xy = np.stack([uv[:, 0] * float(w), uv[:, 1] * float(h)], axis=1)
+        mask = np.zeros((h, w), dtype=bool)
+        for r in range(h):
+            for c in range(w):
+                x, y, count = c + 0.5, r + 0.5, 0
+                for i in range(n):
+                    (xa, ya), (xb, yb) = xy[i], xy[(i + 1) % n]
+                    if (ya > y) != (yb > y) and x < xa + (y - ya) * (xb - xa) / (yb - ya):
+                        count += 1
+                mask[r, c] = count % 2 == 1
+        source = "gen_module_goldens.py"
+    finally:
+        sys.path.pop(0)
+    return ({"in.uv": uv, "out": mask.astype(np.float32)},
+            dict(kind="raster", h=h, w=w, n=n, reference=source))
+
+
 def build_cases(seed: int, large: bool):
     enc_cls, dec_cls, pos_source = position_layers()
     cases = [
@@ -303,6 +332,11 @@ def build_cases(seed: int, large: bool):
     sizes = [(10, 10)] * 4 + [(10, 7)] * 3 + [(3, 10)] * 3
     for i, (n1, n2) in enumerate(sizes):
         cases.append((f"sinkhorn_{i:02d}_{n1}x{n2}", lambda n1=n1, n2=n2: sinkhorn_case(n1, n2, rng)))
+    raster_rng = np.random.default_rng(seed + 7)
+    for i, (h, w, n, snap) in enumerate([(24, 32, 10, False), (24, 32, 10, True), (17, 13, 5, False),
+                                         (17, 13, 7, True), (20, 20, 3, False), (20, 20, 4, True)]):
+        cases.append((f"raster_{i:02d}_{h}x{w}_n{n}",
+                      lambda h=h, w=w, n=n, snap=snap: raster_case(h, w, n, snap, raster_rng)))
     return cases, pos_source
 
 
