@@ -15,7 +15,15 @@ target_compile_definitions(osmi_module_parity_test PRIVATE
                            OSMI_MODULE_GOLDENS_DEFAULT="${OSMI_TEST_DATA}/modules")
 gtest_discover_tests(osmi_module_parity_test TEST_PREFIX "kernels.parity." DISCOVERY_TIMEOUT 30)
 
+# The live goldens also need POT (python3-pot, installed by scripts/setup.sh) for Sinkhorn.
 if(OSMI_HAVE_TORCH)
+  execute_process(COMMAND ${OSMI_PYTHON} -c "import ot"
+                  RESULT_VARIABLE osmi_pot_rc OUTPUT_QUIET ERROR_QUIET)
+  if(NOT osmi_pot_rc EQUAL 0)
+    message(STATUS "osmi: ${OSMI_PYTHON} cannot import ot (POT); live module parity is skipped")
+  endif()
+endif()
+if(OSMI_HAVE_TORCH AND osmi_pot_rc EQUAL 0)
   set(OSMI_PARITY_SEED 1 CACHE STRING "Seed of the live PyTorch module goldens (committed use 0)")
   set(live_dir ${CMAKE_CURRENT_BINARY_DIR}/modules_live)
   add_test(NAME kernels.parity_live.generate
