@@ -1,9 +1,10 @@
 // Even-odd rasterisation at pixel centres in float64, spec §10.3, in the scanline form: for row r
 // (y = r + 0.5) collect the crossings x_int of every edge that passes the half-open test
 // (y_a > y) != (y_b > y), sort them, and pixel c is inside iff an odd number of crossings are
-// <= c + 0.5 -- i.e. an odd number lie strictly right of the centre, which is exactly the
-// crossing-number test "count edges with x < x_int".
+// strictly right of c + 0.5, which is exactly the crossing-number test "count edges with
+// x < x_int".
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 
 #include "osmi/kernels/reference.h"
@@ -25,16 +26,21 @@ void rasterize_polygon_evenodd(int n, const double* xy, int h, int w, uint8_t* m
       const double xb = xy[2 * j], yb = xy[2 * j + 1];
       // The spec's operation order (as in models/raster.py): xa + ((y - ya) * (xb - xa)) / (yb - ya).
       // The add takes a quotient, so FMA contraction cannot change the result on any target.
-      if ((ya > y) != (yb > y)) crossings[count++] = xa + (y - ya) * (xb - xa) / (yb - ya);
+      if ((ya > y) != (yb > y)) {
+        const double x_int = xa + (y - ya) * (xb - xa) / (yb - ya);
+        // A NaN crossing (NaN/inf vertex) satisfies no "x < x_int"; dropping it keeps the
+        // definition and keeps std::sort's ordering strict.
+        if (!std::isnan(x_int)) crossings[count++] = x_int;
+      }
     }
     if (count == 0) continue;
     std::sort(crossings, crossings + count);
     uint8_t* row = mask + static_cast<size_t>(r) * w;
-    int left = 0;  // number of crossings <= the current centre
+    int left = 0;  // number of crossings <= the current centre; the rest lie strictly right
     for (int c = 0; c < w; ++c) {
       const double xc = c + 0.5;
       while (left < count && crossings[left] <= xc) ++left;
-      if (left % 2 == 1) row[c] = 255;
+      if ((count - left) % 2 == 1) row[c] = 255;
     }
   }
 }

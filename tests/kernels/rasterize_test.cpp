@@ -95,9 +95,24 @@ TEST(RasterizeEvenOdd, DegeneratePolygonsGiveEmptyMasks) {
   EXPECT_EQ(count_on(raster({0.2, 0.3, 3.7, 3.1}, 4, 4)), 0u);          // a segment
   EXPECT_EQ(count_on(raster({0, 0, 1, 1, 2, 2, 3, 3, 4, 4}, 4, 4)), 0u);  // collinear
   EXPECT_EQ(count_on(raster({2, 2, 2, 2, 2, 2}, 4, 4)), 0u);              // one point
+}
+
+TEST(RasterizeEvenOdd, NonFiniteVerticesFollowTheDefinitionWithoutCrashing) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  const auto m = raster({nan, 1, 3, nan, 3, 3}, 4, 4);  // no crash; definition says what's on
-  EXPECT_EQ(m.size(), 16u);
+  const double inf = std::numeric_limits<double>::infinity();
+  const std::vector<std::vector<double>> polys = {
+      {nan, 1, 3, nan, 3, 3},
+      {0.5, 0.5, nan, 3.5, 3.5, 0.5, 2, 2},
+      {0, 0, inf, 2, 4, 4, 1, 3},
+      {-inf, 1, inf, 1.5, 2, 4, nan, nan, 3, 0.2},
+  };
+  for (const auto& poly : polys) {
+    const auto m = raster(poly, 6, 6);
+    for (int r = 0; r < 6; ++r)
+      for (int c = 0; c < 6; ++c)
+        ASSERT_EQ(m[r * 6 + c] == 255, inside_by_crossing_number(poly, c + 0.5, r + 0.5))
+            << r << "," << c;
+  }
 }
 
 TEST(RasterizeEvenOdd, PolygonOutsideTheImageIsClipped) {
