@@ -37,6 +37,7 @@ Xxh64::Xxh64(uint64_t seed) : seed_(seed) {
 }
 
 void Xxh64::update(const void* data, size_t len) {
+  if (len == 0) return;  // data may be null then (e.g. an empty vector); memcpy(_, null, 0) is UB
   const unsigned char* p = static_cast<const unsigned char*>(data);
   total_ += len;
   if (buf_len_ + len < 32) {
