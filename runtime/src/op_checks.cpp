@@ -100,6 +100,18 @@ class OpChecker {
     }
     return Status::Ok();
   }
+  // A row-major [rows, cols] matrix under any shape whose last dim is cols: [64] and [1,64]
+  // hold the same bytes, so a rank-1 vector and a one-row matrix are interchangeable.
+  Status expect_matrix(const std::string& role, int idx, int64_t rows, int64_t cols) const {
+    const Dims got = shape(idx);
+    int64_t elements = 1;
+    for (int64_t d : got) elements *= d;  // < 2^31, checked with the tensor table
+    if (got.back() != cols || elements != rows * cols) {
+      return fail(role + " " + name(idx) + " has shape " + shape_text(got) + ", expected " +
+                  std::to_string(rows) + " rows of " + std::to_string(cols));
+    }
+    return Status::Ok();
+  }
   Status expect_in(size_t i, const Dims& want) const { return expect("input " + std::to_string(i), in(i), want); }
   Status expect_w(size_t i, const Dims& want) const { return expect("weight " + std::to_string(i), w(i), want); }
   Status expect_out(size_t i, const Dims& want) const { return expect("output " + std::to_string(i), out(i), want); }
@@ -217,13 +229,14 @@ Status check_linear(const OpChecker& c, const fb::LinearOptions& o) {
   OSMI_RETURN_IF_ERROR(c.arity(o.has_residual() ? 2 : 1, 1, o.has_bias() ? 2 : 1));
   OSMI_RETURN_IF_ERROR(c.no_scratch());
   OSMI_RETURN_IF_ERROR(c.expect_rank("weight 0", c.w(0), 2));
-  Dims y = c.shape(c.in(0));  // [..., K]: leading dims are rows
+  const Dims x = c.shape(c.in(0));  // [..., K]: all leading dims are rows
+  int64_t rows = 1;
+  for (size_t d = 0; d + 1 < x.size(); ++d) rows *= x[d];
   const int64_t n = c.shape(c.w(0))[0];
-  OSMI_RETURN_IF_ERROR(c.expect_w(0, {n, y.back()}));
+  OSMI_RETURN_IF_ERROR(c.expect_w(0, {n, x.back()}));
   if (o.has_bias()) OSMI_RETURN_IF_ERROR(c.expect_w(1, {n}));
-  y.back() = n;
-  OSMI_RETURN_IF_ERROR(c.expect_out(0, y));
-  if (o.has_residual()) OSMI_RETURN_IF_ERROR(c.expect_in(1, y));
+  OSMI_RETURN_IF_ERROR(c.expect_matrix("output 0", c.out(0), rows, n));
+  if (o.has_residual()) OSMI_RETURN_IF_ERROR(c.expect_matrix("input 1", c.in(1), rows, n));
   return Status::Ok();
 }
 

@@ -413,3 +413,23 @@ TEST(Loader, StructuralChecksSurviveGarbageWithoutChecksum) {
 
 }  // namespace
 }  // namespace osmi::test
+
+namespace osmi::test {
+namespace {
+
+// Linear views x and y as row-major matrices: a [K] vector may produce a [1,N] row (the
+// converter's h_mix), but the row count must still agree.
+TEST(Loader, LinearVectorInputAndOneRowOutput) {
+  GraphBuilder g(4);
+  const int x = g.input("h", {8});
+  const int y = g.linear("proj", x, 6);
+  g.tensors[y].shape = {1, 6};
+  g.mark_output(y);
+  LoadedImage li = load_image(g.finish());
+  ASSERT_TRUE(li.status.ok()) << li.status.message();
+  g.tensors[y].shape = {2, 3};
+  expect_rejected(g, "op 0 'proj' (Linear): output 0 'proj.out' has shape [2,3], expected 1 rows of 6");
+}
+
+}  // namespace
+}  // namespace osmi::test
