@@ -12,3 +12,17 @@ target_compile_definitions(osmi_converter_tests PRIVATE OSMI_SOURCE_DIR="${PROJE
 target_link_libraries(osmi_converter_tests PRIVATE osmi_converter nlohmann_json::nlohmann_json
                       GTest::gtest_main)
 gtest_discover_tests(osmi_converter_tests TEST_PREFIX "converter." DISCOVERY_TIMEOUT 60)
+
+# End to end through the runtime and the CLI binary; the live demo parity test runs the PyTorch
+# reference when Debian's python3 has torch (OSMI_HAVE_TORCH from tests/CMakeLists.txt).
+add_executable(osmi_convert_e2e_tests ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.cpp)
+target_compile_definitions(osmi_convert_e2e_tests PRIVATE
+  OSMI_SOURCE_DIR="${PROJECT_SOURCE_DIR}" OSMI_PYTHON="${OSMI_PYTHON}"
+  OSMI_CONVERT_BIN="$<TARGET_FILE:osmi-convert>")
+if(OSMI_HAVE_TORCH)
+  target_compile_definitions(osmi_convert_e2e_tests PRIVATE OSMI_HAVE_TORCH=1)
+endif()
+target_link_libraries(osmi_convert_e2e_tests PRIVATE osmi_converter osmi_runtime GTest::gtest_main)
+add_dependencies(osmi_convert_e2e_tests osmi-convert)
+gtest_discover_tests(osmi_convert_e2e_tests TEST_PREFIX "converter." DISCOVERY_TIMEOUT 60
+                     PROPERTIES TIMEOUT 300)
