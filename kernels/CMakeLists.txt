@@ -1,4 +1,46 @@
 # Pure compute: no I/O, no OpenCV, no FlatBuffers.
+#
+# ISA convention (XNNPACK style, file name = function name): a source whose name ends in
+#   __avx512.cpp  is compiled with AVX-512 F/BW/VL/DQ + FMA,
+#   __avx2.cpp    with AVX2 + FMA,
+#   __neon.cpp    only for ARM targets (NEON is baseline on aarch64; -mfpu=neon on armhf).
+# Everything else is baseline code. Which variant runs is decided at run time (dispatch.h), so
+# one binary serves CPUs with and without AVX-512.
 file(GLOB OSMI_KERNEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
-add_library(osmi_kernels STATIC ${OSMI_KERNEL_SOURCES})
+set(OSMI_KERNEL_BUILD_SOURCES)
+set(osmi_is_x86 OFF)
+set(osmi_is_arm OFF)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|i[3-6]86")
+  set(osmi_is_x86 ON)
+elseif(CMAKE_SYSTEM_PROCESSOR MATCHES "aarch64|arm")
+  set(osmi_is_arm ON)
+endif()
+foreach(src ${OSMI_KERNEL_SOURCES})
+  if(src MATCHES "__avx512\\.cpp$")
+    if(osmi_is_x86)
+      list(APPEND OSMI_KERNEL_BUILD_SOURCES ${src})
+      set_source_files_properties(${src} PROPERTIES COMPILE_OPTIONS
+        "-mavx512f;-mavx512bw;-mavx512vl;-mavx512dq;-mfma;-mavx2;-mf16c")
+    endif()
+  elseif(src MATCHES "__avx2\\.cpp$")
+    if(osmi_is_x86)
+      list(APPEND OSMI_KERNEL_BUILD_SOURCES ${src})
+      set_source_files_properties(${src} PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma;-mf16c")
+    endif()
+  elseif(src MATCHES "__neon\\.cpp$")
+    if(osmi_is_arm)
+      list(APPEND OSMI_KERNEL_BUILD_SOURCES ${src})
+      if(CMAKE_SYSTEM_PROCESSOR MATCHES "^arm")
+        set_source_files_properties(${src} PROPERTIES COMPILE_OPTIONS "-mfpu=neon")
+      endif()
+    endif()
+  else()
+    list(APPEND OSMI_KERNEL_BUILD_SOURCES ${src})
+  endif()
+endforeach()
+add_library(osmi_kernels STATIC ${OSMI_KERNEL_BUILD_SOURCES})
 target_include_directories(osmi_kernels PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_compile_definitions(osmi_kernels PUBLIC
+  $<$<BOOL:${osmi_is_x86}>:OSMI_KERNELS_X86=1> $<$<BOOL:${osmi_is_arm}>:OSMI_KERNELS_ARM=1>)
+find_package(Threads REQUIRED)
+target_link_libraries(osmi_kernels PUBLIC Threads::Threads)
