@@ -19,7 +19,9 @@ TEST(Dispatch, DetectsAndOverrides) {
   // __builtin_cpu_supports is an independent detector (it also consults XCR0 for AVX state).
   EXPECT_EQ(f.avx2, bool(__builtin_cpu_supports("avx2")));
   EXPECT_EQ(f.avx512f, bool(__builtin_cpu_supports("avx512f")));
-  if (best == Isa::Avx512) EXPECT_TRUE(set_isa(Isa::Avx2));
+  if (best == Isa::Avx512) {
+    EXPECT_TRUE(set_isa(Isa::Avx2));
+  }
 #endif
   ASSERT_TRUE(set_isa(best));
 }
