@@ -354,3 +354,46 @@ TEST(Session, StageNames) {
 
 }  // namespace
 }  // namespace osmi::test
+
+namespace osmi::test {
+namespace {
+
+// GroupNorm in NCHW layout, Fill, Concat along axis 0 of [C,H,W] maps, and a Weight constant
+// used directly as an op input.
+TEST(Session, GroupNormNchwFillConcatAxis0AndWeightInput) {
+  GraphBuilder g(9);
+  const int x = g.input("x", {4, 3, 3});
+  const int gamma = g.weight("gn.weight", {4}), beta = g.weight("gn.bias", {4});
+  const int gn = g.activation("gn.out", {4, 3, 3});
+  OpSpec gn_op("gn", fb::OpOptions::GroupNormOptions, [](flatbuffers::FlatBufferBuilder& f) {
+    return fb::CreateGroupNormOptions(f, 2, 1e-5f, fb::Layout::NCHW).Union();
+  });
+  gn_op.inputs = {x};
+  gn_op.outputs = {gn};
+  gn_op.weights = {gamma, beta};
+  g.add_op(std::move(gn_op));
+  const int filled = g.activation("fill.out", {1, 3, 3});
+  OpSpec fill("fill", fb::OpOptions::FillOptions, [](flatbuffers::FlatBufferBuilder& f) {
+    return fb::CreateFillOptions(f, 2.5f).Union();
+  });
+  fill.outputs = {filled};
+  g.add_op(std::move(fill));
+  const int constant = g.weight("const", {2, 3, 3});
+  const int cat = g.concat("cat", {gn, filled, constant}, 0);  // [7,3,3]
+  g.mark_output(cat);
+  LoadedImage li = load_image(g.finish());
+  ASSERT_TRUE(li.status.ok()) << li.status.message();
+  auto s = make_session(*li.model);
+  const auto xv = random_vec(36, 5);
+  ASSERT_TRUE(s->set_input("x", xv.data(), xv.size()).ok());
+  ASSERT_TRUE(s->run().ok());
+
+  std::vector<float> want(7 * 9);
+  k::groupnorm_nchw_ref(4, 9, 2, xv.data(), g.values(gamma), g.values(beta), 1e-5f, want.data());
+  for (int i = 36; i < 45; ++i) want[i] = 2.5f;
+  std::memcpy(want.data() + 45, g.values(constant), 18 * sizeof(float));
+  expect_output(*s, "cat.out", want);
+}
+
+}  // namespace
+}  // namespace osmi::test
