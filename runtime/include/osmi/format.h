@@ -26,6 +26,9 @@ inline constexpr uint64_t kArenaOverreadPad = 64;
 // Weight layout ids (Tensor.packing). The runtime refuses a weight whose packing its kernels
 // do not understand rather than silently repacking.
 inline constexpr uint32_t kPackingRowMajor = 0;   // PyTorch layout as in the state_dict (BN folded)
+// kernels/gemm.h panels of 16 output rows x K (zero-padded); shape stays the logical [N,K] (or
+// [Cout,Cin,k,k]), size is ceil(N/16)*16*K floats.
+inline constexpr uint32_t kPackingGemmPanel16 = 1;
 
 struct FileHeader {
   char magic[8];

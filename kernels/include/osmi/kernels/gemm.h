@@ -1,0 +1,36 @@
+// Packed-weight GEMM, the workhorse of every Linear, Conv (as implicit GEMM) and attention
+// projection: y[m][n] = epilogue(x[m][k] · W^T) with W [n][k] pre-packed at conversion time.
+//
+// Packing (format::kPackingGemmPanel16): W is cut into panels of kGemmNr = 16 consecutive output
+// rows; panel p holds, for each kk in [0,k), the 16 weights W[16p + j][kk] (j = 0..15)
+// contiguously, zero-padded past n. One layout serves every ISA (AVX-512: one zmm per k step,
+// AVX2: two ymm, NEON: four q registers, scalar: a loop), so a converted model runs on any CPU.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+
+#include "osmi/kernels/reference.h"
+
+namespace osmi::kernels {
+
+class ThreadPool;
+
+inline constexpr int kGemmNr = 16;
+
+size_t packed_weight_floats(int n, int k);                    // ceil(n/16) * 16 * k
+void pack_weight_nk(int n, int k, const float* w, float* packed);  // w row-major [n][k]
+
+struct GemmEpilogue {
+  const float* bias = nullptr;      // [n], nullable
+  const float* residual = nullptr;  // [m][ldr], added after the activation, nullable
+  int ldr = 0;
+  Act act = Act::None;
+  float slope = 0.1f;
+};
+
+// y (row stride ldy) = act(x (row stride ldx) · W^T + bias) (+ residual). Uses the active ISA
+// (dispatch.h) and splits work over `pool` when non-null. No allocation.
+void gemm_packed(int m, int n, int k, const float* x, int ldx, const float* packed_w, float* y,
+                 int ldy, const GemmEpilogue& ep, ThreadPool* pool);
+
+}  // namespace osmi::kernels

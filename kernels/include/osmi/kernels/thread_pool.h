@@ -1,0 +1,43 @@
+// Persistent worker pool for intra-op parallelism. Workers are created once; run() hands them
+// chunk indices through an atomic counter and blocks until every chunk is done. No allocation
+// per run. With threads == 1 there are no workers and run() is a plain loop on the caller.
+// Workers spin for a bounded time after a job, then block on a condition variable, so an idle
+// pool burns no CPU (knob: spin_us). Denormals are flushed to zero on every worker (FTZ/DAZ).
+#pragma once
+#include <cstdint>
+#include <memory>
+
+namespace osmi::kernels {
+
+struct ThreadPoolOptions {
+  int threads = 1;          // total, including the calling thread
+  int spin_us = 50;         // busy-wait this long for the next job before sleeping
+  bool pin = false;         // pin worker i to CPU (first_cpu + i), caller untouched
+  int first_cpu = 0;
+};
+
+class ThreadPool {
+ public:
+  explicit ThreadPool(const ThreadPoolOptions& options);
+  ~ThreadPool();
+  ThreadPool(const ThreadPool&) = delete;
+  ThreadPool& operator=(const ThreadPool&) = delete;
+
+  int threads() const;
+  // Calls fn(ctx, chunk) for every chunk in [0, n), the caller participating. Not reentrant.
+  void run(int n, void (*fn)(void* ctx, int chunk), void* ctx);
+
+  template <class F>
+  void parallel_for(int n, F&& f) {
+    run(n, [](void* c, int i) { (*static_cast<F*>(c))(i); }, &f);
+  }
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Flush-to-zero and denormals-are-zero on the calling thread (x86 MXCSR / aarch64 FPCR).
+void set_flush_denormals();
+
+}  // namespace osmi::kernels
