@@ -81,6 +81,10 @@ Status check_container(const unsigned char* image, size_t size, bool verify_chec
       return invalid(buf);
     }
   }
+  if (h.flatbuffer_size >= FLATBUFFERS_MAX_BUFFER_SIZE) {  // the verifier asserts on larger
+    return invalid("flatbuffer_size " + std::to_string(h.flatbuffer_size) +
+                   " exceeds the FlatBuffers limit of 2 GiB");
+  }
   const unsigned char* fb = image + h.flatbuffer_offset;
   if (h.flatbuffer_size < 8 || !fb::ModelBufferHasIdentifier(fb)) {
     return invalid("flatbuffer lacks the \"OSMI\" file identifier");
