@@ -24,6 +24,10 @@ class Backend {
 
 std::unique_ptr<Backend> make_cpu_reference_backend();
 
+// The one place that maps a Device to a backend: kCpu and kAuto give the CPU reference backend;
+// kCuda is kUnimplemented until a CUDA backend is compiled in (it would be added here only).
+Status make_backend(Device device, std::unique_ptr<Backend>* out);
+
 // Pointer resolution shared by every backend; indices and offsets were verified at load.
 inline const float* weight_data(const Model& model, int tensor) {
   const fb::Tensor& t = *model.graph().tensors()->Get(tensor);

@@ -2,6 +2,7 @@
 // holding its kernel's complete argument list (pointers into the arena and the mapped weights),
 // so run() is a loop of std::visit calls: no lookups, no allocation.
 #include <chrono>
+#include <string>
 #include <variant>
 #include <vector>
 
@@ -236,6 +237,19 @@ Status CpuReferenceBackend::run(RunStats* stats) {
 
 std::unique_ptr<Backend> make_cpu_reference_backend() {
   return std::make_unique<CpuReferenceBackend>();
+}
+
+Status make_backend(Device device, std::unique_ptr<Backend>* out) {
+  switch (device) {
+    case Device::kCpu:
+    case Device::kAuto:  // the CPU backend is the only one built
+      *out = make_cpu_reference_backend();
+      return Status::Ok();
+    case Device::kCuda:
+      return Status(StatusCode::kUnimplemented, "CUDA backend not built");
+  }
+  return Status(StatusCode::kInvalidArgument,
+                "unknown device " + std::to_string(static_cast<int>(device)));
 }
 
 }  // namespace osmi::detail

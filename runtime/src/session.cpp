@@ -8,6 +8,7 @@
 #include <string>
 
 #include "backend.h"
+#include "model_checks.h"
 #include "osmi/format.h"
 
 namespace osmi {
@@ -42,18 +43,9 @@ Status Session::create(const Model& model, const SessionOptions& options,
                   "threads must be >= 1, got " + std::to_string(options.threads));
   }
   // threads > 1 is accepted: the reference backend is single-threaded and ignores it.
-  switch (options.device) {
-    case Device::kCpu:
-    case Device::kAuto:  // the CPU backend is the only one built
-      break;
-    case Device::kCuda:
-      return Status(StatusCode::kUnimplemented, "CUDA backend not built");
-    default:
-      return Status(StatusCode::kInvalidArgument,
-                    "unknown device " + std::to_string(static_cast<int>(options.device)));
-  }
   std::unique_ptr<Session> s(new Session());
   Impl& impl = *s->impl_;
+  OSMI_RETURN_IF_ERROR(detail::make_backend(options.device, &impl.backend));
   impl.model = &model;
   const size_t need = model.arena_bytes();
   impl.arena_alignment =
@@ -83,7 +75,6 @@ Status Session::create(const Model& model, const SessionOptions& options,
   }
   // Defined contents: unset inputs read as zeros and the over-read pad is never garbage.
   std::memset(impl.arena, 0, need);
-  impl.backend = detail::make_cpu_reference_backend();
   Status st = impl.backend->prepare(model, impl.arena);
   if (!st.ok()) return st;
   *out = std::move(s);
