@@ -6,6 +6,13 @@
 //                    arity and shapes (check_op), def-before-use and the memory plan (no two
 //                    arena tensors share bytes while both are live).
 // Every failure is a kInvalidModel Status with a one-line message naming the problem.
+//
+// Memory-plan rule the converter must follow: an arena tensor is live over the inclusive op
+// range [first, last], where first is the op that writes it (-1 for model inputs, which are
+// written before op 0) and last the final op that reads it (ops.size() for model outputs, read
+// after the run); a Scratch tensor is live during its one op only. Two tensors whose ranges
+// intersect must not share a byte. Since an op's inputs and outputs are live at that op, no op
+// runs in place. Each arena tensor is written by at most one op (SSA).
 #pragma once
 #include <cstddef>
 #include <cstdint>
