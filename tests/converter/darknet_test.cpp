@@ -5,7 +5,11 @@
 #include <cstring>
 #include <fstream>
 
+#include "convert.h"
 #include "darknet_weights.h"
+#include "graph/osmi3d_graph.h"
+#include "osmi/format.h"
+#include "osmi/osmi_model_generated.h"
 #include "graph/weight_spec.h"
 #include "test_util.h"
 
@@ -136,6 +140,80 @@ TEST_F(DarknetTest, NonFiniteValueIsAnError) {
 TEST_F(DarknetTest, MissingFileIsAnError) {
   Status s = load_darknet_weights("/nonexistent/x.weights", c_, "sbae.vis_enc_img", &weights_, nullptr);
   EXPECT_EQ(s.message(), "/nonexistent/x.weights: cannot open Darknet weights file");
+}
+
+}  // namespace
+}  // namespace osmi::convert
+
+// Through the whole converter: --darknet-img replaces the image DarkNet's convs (then BN-folded),
+// the seg DarkNet keeps the checkpoint's.
+namespace osmi::convert {
+namespace {
+
+TEST_F(DarknetTest, ConvertAppliesDarknetFileToOneEncoder) {
+  const std::string dir = testing::temp_dir("darknet_convert");
+  const std::string ck = dir + "/ck.safetensors", dw = dir + "/d.weights", out = dir + "/m.osmi";
+  const auto tensors = testing::random_checkpoint(c_, 21, true);
+  ASSERT_TRUE(st::write_file(ck, tensors, testing::config_metadata(c_)).ok());
+  std::vector<unsigned char> f = header(0, 2, 0, true);
+  const std::vector<unsigned char> b = body(convs_, convs_.size(), 0);
+  f.insert(f.end(), b.begin(), b.end());
+  std::ofstream(dw, std::ios::binary).write(reinterpret_cast<const char*>(f.data()), f.size());
+
+  ConvertOptions o;
+  o.weights = ck;
+  o.darknet_img = dw;
+  o.output = out;
+  ConvertSummary sum;
+  Status s = convert(o, &sum);
+  ASSERT_TRUE(s.ok()) << s.message();
+
+  std::ifstream in(out, std::ios::binary);
+  std::vector<unsigned char> file((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  format::FileHeader h;
+  std::memcpy(&h, file.data(), sizeof(h));
+  const fb::Model* m = fb::GetModel(file.data() + h.flatbuffer_offset);
+  auto folded = [&](const std::string& name) {
+    for (const fb::Tensor* t : *m->tensors())
+      if (t->name()->str() == name) {
+        std::vector<float> v(t->size() / 4);
+        std::memcpy(v.data(), file.data() + h.data_offset + t->offset(), t->size());
+        return v;
+      }
+    return std::vector<float>{};
+  };
+  // Expected: fold the Darknet values (img) or the checkpoint's values (seg).
+  ASSERT_TRUE(load(f, nullptr).ok());
+  for (const std::string enc : {"sbae.vis_enc_img", "sbae.vis_enc_seg"}) {
+    const std::string p = enc + ".darknet.3";
+    auto get = [&](const std::string& key) {
+      if (enc == "sbae.vis_enc_img") return weights_.at(key);
+      const st::TensorOut& t = tensors.at(key);
+      std::vector<float> v(t.bytes.size() / 4);
+      std::memcpy(v.data(), t.bytes.data(), t.bytes.size());
+      return v;
+    };
+    const std::vector<float> w = get(p + ".conv.weight");
+    const int cout = static_cast<int>(get(p + ".bn.weight").size());
+    std::vector<float> fw, fb_;
+    graph::fold_batchnorm(cout, w.size() / cout, w.data(), get(p + ".bn.weight").data(),
+                          get(p + ".bn.bias").data(), get(p + ".bn.running_mean").data(),
+                          get(p + ".bn.running_var").data(), c_.bn_eps, &fw, &fb_);
+    EXPECT_EQ(folded(p + ".conv.weight"), fw) << enc;
+    EXPECT_EQ(folded(p + ".conv.bias"), fb_) << enc;
+  }
+
+  // A seg file for a config without the seg branch is refused.
+  graph::ModelConfig no_seg = c_;
+  no_seg.use_seg = false;
+  no_seg.d_sbae = no_seg.c3();
+  const std::string ck2 = dir + "/noseg.safetensors";
+  ASSERT_TRUE(st::write_file(ck2, testing::random_checkpoint(no_seg, 2, false), testing::config_metadata(no_seg)).ok());
+  o.weights = ck2;
+  o.darknet_img.clear();
+  o.darknet_seg = dw;
+  EXPECT_EQ(convert(o, &sum).message(),
+            "--darknet-seg given but the config has use_seg = false (no sbae.vis_enc_seg)");
 }
 
 }  // namespace
