@@ -18,3 +18,21 @@ if(OSMI_NUMPY_RC EQUAL 0)
            COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_errors.py $<TARGET_FILE:osmi>
                    ${PROJECT_SOURCE_DIR})
 endif()
+
+# The user's path end to end (convert -> info -> run -> mask) against the PyTorch goldens: the
+# committed tiny pair always; the demo pair written at test time when torch is present.
+execute_process(COMMAND ${OSMI_PYTHON} -c "import numpy, PIL" RESULT_VARIABLE OSMI_PIL_RC OUTPUT_QUIET ERROR_QUIET)
+if(OSMI_PIL_RC EQUAL 0)
+  add_test(NAME cli_e2e_tiny
+           COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_e2e.py $<TARGET_FILE:osmi>
+                   $<TARGET_FILE:osmi-convert> ${OSMI_TEST_DATA}/e2e_tiny/checkpoint.safetensors
+                   ${OSMI_TEST_DATA}/e2e_tiny/golden.safetensors ${PROJECT_SOURCE_DIR})
+  if(OSMI_HAVE_TORCH)
+    set(demo_dir ${CMAKE_BINARY_DIR}/tests/data/demo)
+    add_test(NAME cli_e2e_demo
+             COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_e2e.py $<TARGET_FILE:osmi>
+                     $<TARGET_FILE:osmi-convert> ${demo_dir}/checkpoint.safetensors
+                     ${demo_dir}/golden.safetensors ${PROJECT_SOURCE_DIR} --demo)
+    set_tests_properties(cli_e2e_demo PROPERTIES FIXTURES_REQUIRED osmi_demo_pair)
+  endif()
+endif()
