@@ -7,6 +7,7 @@ PKGS=(
   libopencv-dev libeigen3-dev nlohmann-json3-dev
   libbenchmark-dev googletest libgtest-dev
   python3-torch python3-numpy python3-pot python3-pil python3-xxhash
+  libopenblas-dev libdnnl-dev
 )
 missing=()
 for p in "${PKGS[@]}"; do

@@ -42,3 +42,13 @@ endif()
 add_executable(osmi_kernels_contract_test scratch_contract_test.cpp)
 target_link_libraries(osmi_kernels_contract_test PRIVATE osmi_kernels GTest::gtest_main)
 gtest_discover_tests(osmi_kernels_contract_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
+
+# Optimised kernels (GEMM, convolution, thread pool) against the scalar references, every ISA.
+add_executable(osmi_kernels_simd_test thread_pool_test.cpp)
+target_link_libraries(osmi_kernels_simd_test PRIVATE osmi_kernels GTest::gtest_main)
+gtest_discover_tests(osmi_kernels_simd_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
+
+# ThreadPool::run allocates nothing (replaces the global operator new, hence its own binary).
+add_executable(osmi_thread_pool_alloc_test thread_pool_alloc_test.cpp)
+target_link_libraries(osmi_thread_pool_alloc_test PRIVATE osmi_kernels GTest::gtest_main)
+gtest_discover_tests(osmi_thread_pool_alloc_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
