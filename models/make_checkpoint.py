@@ -12,7 +12,7 @@ Why the weights look the way they do:
   running_mean = mu_c + 0.1*s*N(0,1) and running_var = s2*U(0.5, 1.5) per channel. Pure random stats (mean ~ N(0,0.1), var ~ U(0.5,1.5)) would let the
   activations grow or vanish geometrically over the 58 convs and the residual stacks; with calibration
   every BN output stays O(1) at any depth.
-* OTVP attention q/k weights get a gain of 6 and the vertex head is recentred and rescaled on the same
+* OTVP attention q/k weights get a gain of 2 and the vertex head is recentred and rescaled on the same
   calibration input (see _calibrate_vertex_head), so the 10 vertices are spread over (0,1)^2, the mask
   is not empty, and the output depends on the input.
 * num_batches_tracked is stored as I64 0; the config JSON goes into __metadata__["config"].
@@ -30,7 +30,7 @@ from osmi3d import OSMI3D
 from safetensors_io import SafetensorsError, write_streaming
 from synthetic import model_kwargs, random_inputs
 
-QK_GAIN = 6.0
+QK_GAIN = 2.0  # higher gains make the float32 output ill-conditioned (f32 vs f64 Ŷ differs by ~1e-4 at 6)
 VERTEX_LOGIT_SPREAD = 0.8  # sigmoid(±2 x 0.8) keeps nearly all vertices inside (0.15, 0.85)
 CALIB_BATCH = 4  # statistics over four different inputs, so the scales hold for inputs not seen here
 DTYPE_NAMES = {"f32": "F32", "f16": "F16", "bf16": "BF16"}

@@ -23,3 +23,18 @@ add_test(NAME python.demo_pair
                  --config demo --seed 7 -o ${CMAKE_BINARY_DIR}/tests/data/demo)
 set_tests_properties(python.demo_pair PROPERTIES FIXTURES_SETUP osmi_demo_pair TIMEOUT 120
                      ENVIRONMENT "OMP_NUM_THREADS=1;PYTHONDONTWRITEBYTECODE=1")
+
+# Tiny-config pairs for the three §15 ablations, also generated at test time:
+#   ${CMAKE_BINARY_DIR}/tests/data/tiny_no_{vci,ova,seg}/{checkpoint,golden}.safetensors + config.json
+# Tests that need them declare FIXTURES_REQUIRED osmi_ablation_pairs.
+foreach(variant vci ova seg)
+  set(sets --set use_${variant}=false)
+  if(variant STREQUAL "seg")
+    list(APPEND sets --set d_sbae=32)  # d_sbae = C3 x 1 branch
+  endif()
+  add_test(NAME python.pair_tiny_no_${variant}
+           COMMAND ${OSMI_PYTHON} ${PROJECT_SOURCE_DIR}/models/make_test_data.py
+                   --config tiny ${sets} --seed 40 -o ${CMAKE_BINARY_DIR}/tests/data/tiny_no_${variant})
+  set_tests_properties(python.pair_tiny_no_${variant} PROPERTIES FIXTURES_SETUP osmi_ablation_pairs
+                       TIMEOUT 120 ENVIRONMENT "OMP_NUM_THREADS=1;PYTHONDONTWRITEBYTECODE=1")
+endforeach()

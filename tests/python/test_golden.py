@@ -1,5 +1,6 @@
 """Checkpoint and golden files: the committed tiny pair is reproducible and self-consistent, a demo pair
 generated now round-trips through the CLI scripts, low-precision checkpoints load, bad files are refused."""
+import copy
 import dataclasses
 import json
 import os
@@ -41,7 +42,14 @@ def check_golden(test, golden_path, ckpt_path):
     test.assertEqual(meta["format"], "osmi-golden-1")
     test.assertEqual(json.loads(meta["config"]), cfg.to_dict())
     expected = {"img", "seg", "h_llp", "h_vci", "ova_feats", "img_u8", "seg_u8", "vertices", "mask"}
-    test.assertEqual(set(gold), expected | {"dbg." + k for k in DBG})
+    expected |= {"dbg." + k for k in DBG}
+    if not cfg.use_seg:
+        expected -= {"seg", "seg_u8", "dbg.seg.V1", "dbg.seg.V2", "dbg.seg.V3", "dbg.F_seg"}
+    if not cfg.use_vci:
+        expected -= {"h_vci"}
+    if not cfg.use_ova:
+        expected -= {"ova_feats", "dbg.h_ova"}
+    test.assertEqual(set(gold), expected)
     # inputs are what the documented generator produces for this seed
     regen = random_inputs(cfg, int(meta["seed"]))
     for k, v in regen.items():
@@ -49,10 +57,16 @@ def check_golden(test, golden_path, ckpt_path):
     test.assertEqual(gold["img_u8"].dtype, torch.uint8)
     torch.testing.assert_close(gold["img"][0], gold["img_u8"].permute(2, 0, 1).float() * np.float32(cfg.pixel_scale))
     with torch.no_grad():
-        y, dbg = model(**{k: gold[k] for k in INPUTS}, return_intermediates=True)
+        y, dbg = model(**{k: gold[k] for k in INPUTS if k in gold}, return_intermediates=True)
     test.assertEqual(list(gold["vertices"].shape), [cfg.N_q, 2])
-    test.assertLessEqual(float((y[0] - gold["vertices"]).abs().max()), 1e-5)
-    for k in DBG:
+    # Another CPU (other oneDNN kernels) may round differently; stay well inside §13's 1e-4.
+    test.assertLessEqual(float((y[0] - gold["vertices"]).abs().max()), 3e-5)
+    # Conditioning: the float64 model must agree too, or no float32 implementation could meet 1e-4.
+    model64 = copy.deepcopy(model).double()
+    with torch.no_grad():
+        y64 = model64(**{k: gold[k].double() for k in INPUTS if k in gold})
+    test.assertLessEqual(float((y64[0] - gold["vertices"].double()).abs().max()), 3e-5, "ill-conditioned")
+    for k in dbg:
         close(test, dbg[k], gold["dbg." + k], k)
     # mask is the §10 rasterisation of the stored vertices, bit for bit; the output is not degenerate
     mask = vertices_to_mask(gold["vertices"].numpy(), cfg.H, cfg.W)
@@ -94,8 +108,9 @@ class CommittedTinyTest(unittest.TestCase):
         state = build_random_state(load_config("tiny"), TINY_SEED)
         self.assertEqual(set(committed), set(state))
         for k, v in state.items():
-            # BN stats come from a float forward pass, so allow last-bit differences across CPUs
-            torch.testing.assert_close(committed[k], v, atol=1e-5, rtol=1e-4, msg=k)
+            # BN stats and the vertex head come from a float32 calibration pass, whose last bits vary
+            # from run to run (oneDNN); a different seed or init rule would differ by O(0.1).
+            torch.testing.assert_close(committed[k], v, atol=1e-4, rtol=1e-3, msg=k)
 
 
 class GeneratedDemoTest(unittest.TestCase):
@@ -106,6 +121,23 @@ class GeneratedDemoTest(unittest.TestCase):
             cfg, _, _ = check_golden(self, os.path.join(tmp, "golden.safetensors"),
                                      os.path.join(tmp, "checkpoint.safetensors"))
             self.assertEqual(cfg, load_config("demo"))
+
+    def test_ablation_pairs_via_cli(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            for sets in (["use_vci=false"], ["use_ova=false"], ["use_seg=false", "d_sbae=32"]):
+                out = os.path.join(tmp, sets[0])
+                args = [a for kv in sets for a in ("--set", kv)]
+                r = script("make_test_data.py", "--config", "tiny", "--seed", "30", *args, "-o", out)
+                self.assertEqual(r.returncode, 0, r.stderr)
+                cfg, _, _ = check_golden(self, os.path.join(out, "golden.safetensors"),
+                                         os.path.join(out, "checkpoint.safetensors"))
+                field = sets[0].split("=")[0]
+                self.assertFalse(getattr(cfg, field))
+                with open(os.path.join(out, "config.json")) as fh:
+                    self.assertEqual(json.load(fh), cfg.to_dict())
+        r = script("make_test_data.py", "--config", "tiny", "--seed", "1", "--set", "use_seg=false", "-o", tmp)
+        self.assertEqual(r.returncode, 2)
+        self.assertRegex(r.stderr, "^make_test_data: config: 'd_sbae' must equal C3 x branches")
 
     def test_half_precision_checkpoints(self):
         # A F16/BF16 file must load to exactly the f32 model whose weights were rounded to that dtype.
