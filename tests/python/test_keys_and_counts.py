@@ -148,5 +148,21 @@ class CountTest(unittest.TestCase):
         self.assertEqual(sum(p.numel() for p in model.otvp.decoder.layers[0].parameters()), 1_053_440)
 
 
+class CountCliTest(unittest.TestCase):
+    def test_json_output_and_bad_config(self):
+        import json
+        import os
+        import subprocess
+        cmd = [osmi_test_util.PYTHON, os.path.join(osmi_test_util.MODELS, "count.py")]
+        r = subprocess.run(cmd + ["--config", "demo", "--json"], capture_output=True, text=True)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        out = json.loads(r.stdout)
+        self.assertEqual((out["params"], out["macs"], out["buffers"]), (3_401_050, 71_834_368, 6_000))
+        self.assertEqual([row["module"] for row in out["rows"]], [r[0] for r in DEMO_ROWS])
+        r = subprocess.run(cmd + ["--config", "/nonexistent.json"], capture_output=True, text=True)
+        self.assertEqual(r.returncode, 2)
+        self.assertRegex(r.stderr, "^count: config: cannot read")
+
+
 if __name__ == "__main__":
     unittest.main()

@@ -80,6 +80,31 @@ class StockEquivalenceTest(unittest.TestCase):
                          list(nn.TransformerDecoderLayer(D, H, FF).state_dict()))
 
 
+class ConvModuleTest(unittest.TestCase):
+    def test_bn_folding_formula_of_section_4_1(self):
+        # w' = w*g/sqrt(var+eps), b' = beta - mean*g/sqrt(var+eps): what the converter does, on the
+        # calibrated BN statistics of a real random checkpoint.
+        from make_checkpoint import build_random_state
+        from osmi3d import ConvModule
+        cfg = load_config("tiny")
+        state = build_random_state(cfg, 11)
+        prefix = "sbae.vis_enc_img.darknet.3."
+        cm = ConvModule(2 * cfg.w0, 4 * cfg.w0, 3, 2).eval()
+        cm.load_state_dict({k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)})
+        bn = cm.bn
+        scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+        w = cm.conv.weight * scale[:, None, None, None]
+        b = bn.bias - bn.running_mean * scale
+        x = torch.randn(1, 2 * cfg.w0, 33, 31)
+        with torch.no_grad():
+            want = torch.nn.functional.leaky_relu(torch.nn.functional.conv2d(x, w, b, stride=2, padding=1), 0.1)
+            got = cm(x)
+        self.assertEqual(list(got.shape), [1, 4 * cfg.w0, 17, 16])  # ceil(H/2) with padding 1
+        torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-5)
+        self.assertGreater(float((bn.running_mean.abs()).max()), 0.0)   # stats are not the identity
+        self.assertGreater(float((bn.running_var - 1).abs().max()), 0.0)
+
+
 class PositionEmbeddedMathTest(unittest.TestCase):
     def test_encoder_layer_matches_explicit_math(self):
         layer = randomise(TransformerEncoderLayerWithPositionEmbedding(D, H, FF, batch_first=True), 3)
