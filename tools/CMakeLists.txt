@@ -1,8 +1,8 @@
 # Host tools on top of the runtime: image I/O (OpenCV), .npy/.ply readers, the osmi CLI.
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs ximgproc)
 find_package(nlohmann_json REQUIRED)
 
-add_library(osmi_io STATIC io/npy.cpp io/image_io.cpp io/ply.cpp)
+add_library(osmi_io STATIC io/npy.cpp io/image_io.cpp io/ply.cpp io/seg_provider.cpp)
 target_include_directories(osmi_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(osmi_io PUBLIC osmi_runtime ${OpenCV_LIBS})
 target_include_directories(osmi_io SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})

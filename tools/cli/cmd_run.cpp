@@ -1,6 +1,7 @@
 // osmi run: image (+ segmentation image) + language features + OVA features -> polygon, mask.
 // Spec §2 inputs, §3 preprocessing, §10 post-processing, §16 CLI and JSON.
 #include <chrono>
+#include <opencv2/imgproc.hpp>
 #include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
@@ -11,6 +12,7 @@
 #include "io/image_io.h"
 #include "io/npy.h"
 #include "io/ply.h"
+#include "io/seg_provider.h"
 #include "osmi/kernels/reference.h"
 #include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
@@ -105,8 +107,6 @@ int cmd_run(const std::vector<std::string>& argv) {
   } else if (args.has("--ova") || args.has("--points")) {
     throw ArgError("this model was built with use_ova=false and takes no --ova/--points");
   }
-  if (cfg.use_seg() && !args.has("--seg"))
-    throw ArgError("--seg SEG.png is required by this model (SAM colour label image)");
   if (!cfg.use_seg() && args.has("--seg")) throw ArgError("this model was built with use_seg=false and takes no --seg");
 
   const auto t_pre = Clock::now();
@@ -114,8 +114,20 @@ int cmd_run(const std::vector<std::string>& argv) {
   std::vector<float> img(size_t(3) * H * W);
   io::rgb_to_planar(image, W, H, cfg.pixel_scale(), img.data());
   std::vector<float> seg;
+  std::string seg_provider = "unused";
   if (cfg.use_seg()) {
-    cv::Mat s = io::read_rgb_image("--seg", args.str("--seg"));
+    // No --seg: the built-in graph segmentation stands in for SAM (seg_provider.h), on the frame
+    // at the model's input size so its scale matches training.
+    cv::Mat s;
+    if (args.has("--seg")) {
+      s = io::read_rgb_image("--seg", args.str("--seg"));
+      seg_provider = "file";
+    } else {
+      cv::Mat small;
+      cv::resize(image, small, cv::Size(W, H), 0, 0, cv::INTER_AREA);
+      s = io::builtin_segmentation(small);
+      seg_provider = "builtin_graph_segmentation";
+    }
     seg.resize(img.size());
     io::rgb_to_planar(s, W, H, cfg.pixel_scale(), seg.data());
   }
@@ -198,7 +210,7 @@ int cmd_run(const std::vector<std::string>& argv) {
                         {"threads", threads},
                         {"budget_ms", has_budget ? nlohmann::json(budget) : nlohmann::json(nullptr)},
                         {"deadline_met", met},
-                        {"providers", {{"seg", cfg.use_seg() ? "file" : "unused"},
+                        {"providers", {{"seg", seg_provider},
                                        {"llp", "npy"},
                                        {"vci", cfg.use_vci() ? "npy" : "unused"},
                                        {"ova", ova_provider}}}};
