@@ -1,0 +1,9 @@
+#include "vexp_isa.h"
+#include "vexp_simd.h"
+
+namespace osmi::kernels {
+
+void vlog_f32__avx2(size_t n, const float* x, float* y) { vlog_array<F32x8, F32x1>(n, x, y); }
+void vlog_f64__avx2(size_t n, const double* x, double* y) { vlog_array<F64x4, F64x1>(n, x, y); }
+
+}  // namespace osmi::kernels
