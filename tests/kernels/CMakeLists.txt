@@ -44,7 +44,7 @@ target_link_libraries(osmi_kernels_contract_test PRIVATE osmi_kernels GTest::gte
 gtest_discover_tests(osmi_kernels_contract_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
 
 # Optimised kernels (GEMM, convolution, thread pool) against the scalar references, every ISA.
-add_executable(osmi_kernels_simd_test thread_pool_test.cpp)
+add_executable(osmi_kernels_simd_test thread_pool_test.cpp gemm_packed_test.cpp)
 target_link_libraries(osmi_kernels_simd_test PRIVATE osmi_kernels GTest::gtest_main)
 gtest_discover_tests(osmi_kernels_simd_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
 
@@ -52,3 +52,9 @@ gtest_discover_tests(osmi_kernels_simd_test TEST_PREFIX "kernels." DISCOVERY_TIM
 add_executable(osmi_thread_pool_alloc_test thread_pool_alloc_test.cpp)
 target_link_libraries(osmi_thread_pool_alloc_test PRIVATE osmi_kernels GTest::gtest_main)
 gtest_discover_tests(osmi_thread_pool_alloc_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
+
+# SIMD kernels (vmath, attention, norms, transformer layers, Sinkhorn) against the scalar
+# references, every ISA this CPU runs forced in turn via set_isa.
+add_executable(osmi_kernels_attn_test vmath_test.cpp)
+target_link_libraries(osmi_kernels_attn_test PRIVATE osmi_kernels GTest::gtest_main)
+gtest_discover_tests(osmi_kernels_attn_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 60)
