@@ -112,7 +112,7 @@ def _calibrate_vertex_head(model: OSMI3D, cfg: Config, seed: int, gen: torch.Gen
         _, dbg = model(**calibration_batch(cfg, seed), return_intermediates=True)
         t = dbg["T"].reshape(-1, cfg.d)                           # [CALIB_BATCH * N_q, d]
         head = model.otvp.vertex_head
-        logits = t @ head.weight.T                                # [N_q, 2]
+        logits = t @ head.weight.T                                # [CALIB_BATCH * N_q, 2]
         spread = logits.std(dim=0, unbiased=False).clamp_min(1e-6)
         head.weight.mul_(VERTEX_LOGIT_SPREAD / spread[:, None])
         centre = (t.mean(dim=0) @ head.weight.T)

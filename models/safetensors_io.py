@@ -89,16 +89,14 @@ def write_streaming(path: str, specs: Iterable[Tuple[str, str, Sequence[int]]],
 def save_file(tensors: Dict[str, torch.Tensor], path: str, metadata: Optional[Dict[str, str]] = None,
               dtypes: Optional[Dict[str, str]] = None) -> None:
     """Write a dict of tensors; each is stored in its own dtype unless `dtypes[name]` overrides it."""
+    as_torch = {n: torch.from_numpy(t) if isinstance(t, np.ndarray) else t for n, t in tensors.items()}
     specs = []
-    for n, t in tensors.items():
-        if isinstance(t, np.ndarray):
-            t = torch.from_numpy(t)
-            tensors[n] = t
+    for n, t in as_torch.items():
         d = (dtypes or {}).get(n) or TORCH_TO_NAME.get(t.dtype)
         if d is None:
             raise SafetensorsError(f"safetensors: tensor '{n}': unsupported torch dtype {t.dtype}")
         specs.append((n, d, list(t.shape)))
-    write_streaming(path, specs, lambda n: tensors[n], metadata)
+    write_streaming(path, specs, lambda n: as_torch[n], metadata)
 
 
 def read_header(path: str) -> Tuple[Dict[str, dict], Dict[str, str], int, int]:
