@@ -68,7 +68,8 @@ struct ThreadPool::Impl {
   std::vector<std::thread> workers;
 
   // Current job; written by run() before the generation bump (release), read after (acquire).
-  void (*fn)(void*, int) = nullptr;
+  // run() is run_indexed() with a trampoline that drops the thread index.
+  void (*fn)(void*, int, int) = nullptr;
   void* ctx = nullptr;
   int n = 0;
   alignas(64) std::atomic<int> next{0};            // next unclaimed chunk
@@ -78,11 +79,11 @@ struct ThreadPool::Impl {
   std::mutex mu;
   std::condition_variable cv;
 
-  void claim_chunks() {
+  void claim_chunks(int thread) {
     const int count = n;
     for (int i = next.fetch_add(1, std::memory_order_relaxed); i < count;
          i = next.fetch_add(1, std::memory_order_relaxed))
-      fn(ctx, i);
+      fn(ctx, i, thread);
   }
 
   // Returns false when the pool is shutting down.
@@ -105,7 +106,7 @@ struct ThreadPool::Impl {
     uint64_t seen = 0;
     while (wait_for_job(seen)) {
       seen = generation.load(std::memory_order_acquire);
-      claim_chunks();
+      claim_chunks(index);
       workers_done.fetch_add(1, std::memory_order_acq_rel);
     }
   }
@@ -131,11 +132,25 @@ ThreadPool::~ThreadPool() {
 
 int ThreadPool::threads() const { return impl_->threads; }
 
+namespace {
+struct PlainJob {
+  void (*fn)(void*, int);
+  void* ctx;
+};
+}  // namespace
+
 void ThreadPool::run(int n, void (*fn)(void* ctx, int chunk), void* ctx) {
+  PlainJob job{fn, ctx};
+  run_indexed(
+      n, [](void* c, int i, int) { static_cast<PlainJob*>(c)->fn(static_cast<PlainJob*>(c)->ctx, i); },
+      &job);
+}
+
+void ThreadPool::run_indexed(int n, void (*fn)(void* ctx, int chunk, int thread), void* ctx) {
   if (n <= 0) return;
   Impl& p = *impl_;
   if (p.workers.empty() || n == 1) {
-    for (int i = 0; i < n; ++i) fn(ctx, i);
+    for (int i = 0; i < n; ++i) fn(ctx, i, 0);
     return;
   }
   p.fn = fn;
@@ -148,7 +163,7 @@ void ThreadPool::run(int n, void (*fn)(void* ctx, int chunk), void* ctx) {
     p.generation.fetch_add(1, std::memory_order_acq_rel);
   }
   p.cv.notify_all();
-  p.claim_chunks();
+  p.claim_chunks(0);
   const int expected = static_cast<int>(p.workers.size());
   for (int iter = 0; p.workers_done.load(std::memory_order_acquire) != expected; ++iter) {
     // On an oversubscribed machine a descheduled worker must get the core back: yield, not spin.

@@ -33,4 +33,14 @@ struct GemmEpilogue {
 void gemm_packed(int m, int n, int k, const float* x, int ldx, const float* packed_w, float* y,
                  int ldy, const GemmEpilogue& ep, ThreadPool* pool);
 
+// How gemm_packed splits a problem for the active ISA (exposed for tests and benchmarks): tiles
+// of mr_max rows x tile_cols columns, grouped into row_blocks x col_blocks chunks for the pool.
+// The per-element result never depends on it (each element is one in-order FMA chain over k).
+struct GemmPlan {
+  int tile_cols = 16;
+  int row_tiles = 1, col_tiles = 1;
+  int row_blocks = 1, col_blocks = 1;
+};
+GemmPlan plan_gemm(int m, int n, int k, int threads);
+
 }  // namespace osmi::kernels

@@ -26,6 +26,9 @@ class ThreadPool {
   int threads() const;
   // Calls fn(ctx, chunk) for every chunk in [0, n), the caller participating. Not reentrant.
   void run(int n, void (*fn)(void* ctx, int chunk), void* ctx);
+  // Same, and also passes the index in [0, threads()) of the thread running the chunk (caller =
+  // 0), so a kernel can give each thread its own slice of a caller-provided scratch buffer.
+  void run_indexed(int n, void (*fn)(void* ctx, int chunk, int thread), void* ctx);
 
   template <class F>
   void parallel_for(int n, F&& f) {

@@ -1,0 +1,90 @@
+// Internal contract between the GEMM/convolution drivers (gemm.cpp, conv2d_packed.cpp) and the
+// per-ISA micro-kernels (gemm_ukernel__<isa>.cpp). Not part of the public API.
+//
+// A micro-kernel computes one register tile C[mr][np*16] over a K block of kc steps:
+//   C (+)= A · B,  A[i][kk] = a[kk * a_stride + i]  (broadcast operand, i < mr)
+//                  B[kk][16p + j] = b[p * b_panel + kk * 16 + j]  (vector operand, panel-16)
+// Every kernel accumulates each output element with one fused multiply-add per kk in increasing
+// kk order, starting from 0 (load_c false) or from C (load_c true), so the value of an element
+// depends only on the ISA, never on how the drivers tile or thread the problem.
+// With `epilogue`, the last K block applies bias (per column or per row), the activation, then
+// adds the residual, and only columns < ncols of C are ever read or written.
+#pragma once
+#include <cstddef>
+#include <utility>
+
+#include "activation.h"
+#include "osmi/kernels/dispatch.h"
+#include "osmi/kernels/reference.h"
+
+namespace osmi::kernels::detail {
+
+inline constexpr int kMaxMr = 12;  // largest MR any ISA uses (AVX-512)
+
+struct UkArgs {
+  int kc;
+  const float* a;
+  size_t a_stride;
+  const float* b;
+  size_t b_panel;
+  float* c;
+  size_t ldc;
+  int ncols;             // valid columns of the tile, 1..np*16
+  bool load_c;           // continue a previous K block
+  bool epilogue;         // last K block: bias, activation, residual
+  const float* bias;     // nullable; already offset to the tile's first column (or row)
+  bool bias_per_row;     // conv: one bias per output channel = per row of C
+  const float* res;      // nullable; already offset to the tile's origin
+  size_t ldr;
+  Act act;
+  float slope;
+};
+
+using UkFn = void (*)(const UkArgs&);
+
+// The kernels of one ISA: fn[np - 1][mr] for mr in 1..mr_max, np in 1..np_max.
+struct UkTable {
+  Isa isa;
+  int mr_max;
+  int np_max;
+  int kc;  // K block: A tile (kc x mr_max) stays in L1, a weight block (kc x ~1024) in L2
+  UkFn fn[2][kMaxMr + 1];
+};
+
+const UkTable& ukernels_scalar();
+#if OSMI_KERNELS_X86
+const UkTable& ukernels_avx2();
+const UkTable& ukernels_avx512();
+#endif
+#if OSMI_KERNELS_ARM
+const UkTable& ukernels_neon();
+#endif
+// The table for `isa` (must be supported by this build; falls back to scalar otherwise).
+const UkTable& ukernels_for(Isa isa);
+
+// Sigmoid needs an exp the vector kernels do not carry: they store acc + bias and call this to
+// finish the tile in scalar code (sigmoid, then residual), exactly as the reference does.
+inline void finish_sigmoid_tile(const UkArgs& g, int mr) {
+  for (int i = 0; i < mr; ++i) {
+    float* c = g.c + i * g.ldc;
+    const float* r = g.res ? g.res + i * g.ldr : nullptr;
+    for (int j = 0; j < g.ncols; ++j) {
+      float v = sigmoid_scalar(c[j]);
+      if (r) v += r[j];
+      c[j] = v;
+    }
+  }
+}
+
+// Builds fn[np-1][mr] = K<MR, NP>::run for MR = 1..MaxMr, NP = 1..MaxNp at compile time.
+template <template <int, int> class K, int MaxMr, int MaxNp>
+constexpr UkTable make_table(Isa isa, int kc) {
+  UkTable t{isa, MaxMr, MaxNp, kc, {}};
+  [&]<int... I>(std::integer_sequence<int, I...>) {
+    ((t.fn[0][I + 1] = &K<I + 1, 1>::run), ...);
+    if constexpr (MaxNp >= 2) ((t.fn[1][I + 1] = &K<I + 1, 2>::run), ...);
+  }(std::make_integer_sequence<int, MaxMr>{});
+  return t;
+}
+
+}  // namespace osmi::kernels::detail

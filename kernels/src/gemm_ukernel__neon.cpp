@@ -1,0 +1,72 @@
+// NEON (aarch64) GEMM micro-kernels: MR (1..6) rows x one panel of 16 columns (four q registers).
+// The 6x16 tile holds 24 accumulators + 4 of B + 1 of A = 29 of 32 q registers; per k step 24
+// FMLA (by scalar) against 4 vector loads and one scalar-ish load per row.
+// Compiled only for ARM targets (kernels/CMakeLists.txt file-name convention).
+#include <arm_neon.h>
+
+#include "gemm_ukernel.h"
+#include "gemm_ukernel_partial.h"
+
+namespace osmi::kernels::detail {
+namespace {
+
+template <int MR>
+void neon_full(const UkArgs& g) {
+  float32x4_t acc[MR][4];
+  for (int i = 0; i < MR; ++i)
+    for (int q = 0; q < 4; ++q)
+      acc[i][q] = g.load_c ? vld1q_f32(g.c + i * g.ldc + 4 * q) : vdupq_n_f32(0.0f);
+  const float* a = g.a;
+  const float* b = g.b;
+  const size_t as = g.a_stride;
+  for (int kk = 0; kk < g.kc; ++kk) {
+    const float32x4_t b0 = vld1q_f32(b), b1 = vld1q_f32(b + 4), b2 = vld1q_f32(b + 8),
+                      b3 = vld1q_f32(b + 12);
+#pragma GCC unroll 8
+    for (int i = 0; i < MR; ++i) {
+      const float ai = a[i];
+      acc[i][0] = vfmaq_n_f32(acc[i][0], b0, ai);
+      acc[i][1] = vfmaq_n_f32(acc[i][1], b1, ai);
+      acc[i][2] = vfmaq_n_f32(acc[i][2], b2, ai);
+      acc[i][3] = vfmaq_n_f32(acc[i][3], b3, ai);
+    }
+    a += as;
+    b += 16;
+  }
+  if (g.epilogue) {
+    for (int i = 0; i < MR; ++i)
+      for (int q = 0; q < 4; ++q) {
+        float32x4_t v = acc[i][q];
+        if (g.bias) v = vaddq_f32(v, g.bias_per_row ? vdupq_n_f32(g.bias[i]) : vld1q_f32(g.bias + 4 * q));
+        if (g.act == Act::ReLU) {
+          // x > 0 ? x : 0 (NaN -> 0, like the reference): select on the comparison, not vmaxq.
+          v = vbslq_f32(vcgtq_f32(v, vdupq_n_f32(0.0f)), v, vdupq_n_f32(0.0f));
+        } else if (g.act == Act::LeakyReLU) {
+          v = vbslq_f32(vcgtq_f32(v, vdupq_n_f32(0.0f)), v, vmulq_n_f32(v, g.slope));
+        }
+        if (g.res && g.act != Act::Sigmoid) v = vaddq_f32(v, vld1q_f32(g.res + i * g.ldr + 4 * q));
+        acc[i][q] = v;
+      }
+  }
+  for (int i = 0; i < MR; ++i)
+    for (int q = 0; q < 4; ++q) vst1q_f32(g.c + i * g.ldc + 4 * q, acc[i][q]);
+  if (g.epilogue && g.act == Act::Sigmoid) finish_sigmoid_tile(g, MR);
+}
+
+template <int MR, int NP>
+struct NeonKernel {
+  static_assert(NP == 1, "NEON kernels use one 16-column panel");
+  static void run(const UkArgs& g) {
+    if (g.ncols >= 16) neon_full<MR>(g);
+    else run_partial_via_stack<MR, &neon_full<MR>>(g);
+  }
+};
+
+}  // namespace
+
+const UkTable& ukernels_neon() {
+  static constexpr UkTable t = make_table<NeonKernel, 6, 1>(Isa::Neon, 256);
+  return t;
+}
+
+}  // namespace osmi::kernels::detail

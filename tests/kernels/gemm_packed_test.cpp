@@ -1,0 +1,178 @@
+// gemm_packed on every ISA this CPU runs, against linear_ref (double accumulation).
+//
+// Tolerance per element (float32, unit roundoff u = 2^-24): a chain of k FMAs in float has error
+// <= k·u·Σ|x·w| (+ the bias add), so we allow
+//   |y - ref| <= 2·(k + 2)·u·(Σ_kk |x·w| + |bias|) + 2u·(|ref| + |residual|) + 1e-30,
+// the factor 2 covering the scalar path's separate multiply and add roundings. Activations are
+// 1-Lipschitz (sigmoid 1/4) so they do not widen it.
+// Also: packing layout, padded strides (canaries past n must survive), every epilogue, and
+// bit-identical results for 1, 2 and 3 threads.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <vector>
+
+#include "osmi/kernels/dispatch.h"
+#include "osmi/kernels/gemm.h"
+#include "osmi/kernels/reference.h"
+#include "osmi/kernels/thread_pool.h"
+
+namespace k = osmi::kernels;
+
+namespace {
+
+std::vector<float> rnd(size_t n, uint32_t seed, float lo = -1, float hi = 1) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> d(lo, hi);
+  std::vector<float> v(n);
+  for (auto& x : v) x = d(rng);
+  return v;
+}
+
+std::vector<k::Isa> runnable_isas() {
+  std::vector<k::Isa> out;
+  for (k::Isa i : {k::Isa::Scalar, k::Isa::Avx2, k::Isa::Avx512, k::Isa::Neon})
+    if (k::isa_supported(i)) out.push_back(i);
+  return out;
+}
+
+struct IsaGuard {
+  explicit IsaGuard(k::Isa isa) : saved(k::active_isa()) { EXPECT_TRUE(k::set_isa(isa)); }
+  ~IsaGuard() { k::set_isa(saved); }
+  k::Isa saved;
+};
+
+struct Case {
+  int m, n, k;
+  k::Act act;
+  bool bias, residual;
+};
+
+constexpr float kCanary = -7777.5f;
+
+// Runs one case with padded strides and checks every element against the bound above.
+void check_case(const Case& c, k::ThreadPool* pool) {
+  const int ldx = c.k + 3, ldy = c.n + 5, ldr = c.n + 2;
+  auto x = rnd(static_cast<size_t>(c.m) * ldx + 1, 1 + c.m);
+  auto w = rnd(static_cast<size_t>(c.n) * c.k + 1, 2 + c.n);
+  auto bias = rnd(c.n + 1, 3);
+  auto res = rnd(static_cast<size_t>(c.m) * ldr + 1, 4);
+  std::vector<float> packed(k::packed_weight_floats(c.n, c.k) + 1);
+  k::pack_weight_nk(c.n, c.k, w.data(), packed.data());
+  std::vector<float> y(static_cast<size_t>(c.m) * ldy, kCanary);
+  k::GemmEpilogue ep;
+  ep.bias = c.bias ? bias.data() : nullptr;
+  ep.residual = c.residual ? res.data() : nullptr;
+  ep.ldr = ldr;
+  ep.act = c.act;
+  ep.slope = 0.1f;
+  k::gemm_packed(c.m, c.n, c.k, x.data(), ldx, packed.data(), y.data(), ldy, ep, pool);
+
+  // Reference on dense copies.
+  std::vector<float> xd(static_cast<size_t>(c.m) * c.k), rd(static_cast<size_t>(c.m) * c.n);
+  for (int i = 0; i < c.m; ++i) {
+    for (int q = 0; q < c.k; ++q) xd[i * c.k + q] = x[i * ldx + q];
+    for (int q = 0; q < c.n; ++q) rd[i * c.n + q] = res[i * ldr + q];
+  }
+  std::vector<float> ref(static_cast<size_t>(c.m) * c.n);
+  k::linear_ref(c.m, c.k, c.n, xd.data(), w.data(), ep.bias, c.residual ? rd.data() : nullptr,
+                c.act, 0.1f, ref.data());
+  const double u = std::ldexp(1.0, -24);
+  int bad = 0;
+  for (int i = 0; i < c.m; ++i) {
+    for (int o = 0; o < c.n; ++o) {
+      double s = c.bias ? std::fabs(bias[o]) : 0.0;
+      for (int q = 0; q < c.k; ++q) s += std::fabs(double(xd[i * c.k + q]) * w[o * c.k + q]);
+      const double r = ref[i * c.n + o], got = y[i * ldy + o];
+      const double tol = 2.0 * (c.k + 2) * u * s +
+                         2 * u * (std::fabs(r) + (c.residual ? std::fabs(rd[i * c.n + o]) : 0)) + 1e-30;
+      if (!(std::fabs(got - r) <= tol) && bad++ < 5)
+        ADD_FAILURE() << "m" << c.m << " n" << c.n << " k" << c.k << " act" << int(c.act) << " ["
+                      << i << "][" << o << "] got " << got << " ref " << r << " tol " << tol;
+    }
+    for (int o = c.n; o < ldy; ++o)
+      if (y[i * ldy + o] != kCanary && bad++ < 5) ADD_FAILURE() << "wrote past n at row " << i;
+  }
+  EXPECT_EQ(bad, 0) << k::isa_name(k::active_isa());
+}
+
+}  // namespace
+
+TEST(GemmPacked, PackLayoutIsPanel16ZeroPadded) {
+  const int n = 19, kk = 3;
+  std::vector<float> w(n * kk);
+  for (int i = 0; i < n * kk; ++i) w[i] = float(i + 1);
+  ASSERT_EQ(k::packed_weight_floats(n, kk), size_t(32 * kk));
+  std::vector<float> p(k::packed_weight_floats(n, kk), -1.0f);
+  k::pack_weight_nk(n, kk, w.data(), p.data());
+  for (int panel = 0; panel < 2; ++panel)
+    for (int q = 0; q < kk; ++q)
+      for (int j = 0; j < 16; ++j) {
+        const int row = panel * 16 + j;
+        EXPECT_EQ(p[panel * 16 * kk + q * 16 + j], row < n ? w[row * kk + q] : 0.0f);
+      }
+}
+
+TEST(GemmPacked, EveryIsaMatchesReferenceOnEdgeShapes) {
+  const Case cases[] = {
+      {1, 1, 1, k::Act::None, false, false},      {1, 16, 5, k::Act::ReLU, true, false},
+      {3, 17, 7, k::Act::LeakyReLU, true, true},  {13, 33, 300, k::Act::None, true, true},
+      {25, 50, 513, k::Act::LeakyReLU, false, true}, {12, 32, 256, k::Act::Sigmoid, true, true},
+      {37, 100, 1, k::Act::ReLU, true, true},     {6, 64, 257, k::Act::None, false, false},
+      {4, 9, 0, k::Act::LeakyReLU, true, true},   {1, 300, 700, k::Act::Sigmoid, true, false},
+      {29, 31, 31, k::Act::ReLU, false, false},   {7, 1100, 40, k::Act::LeakyReLU, true, true},
+  };
+  for (k::Isa isa : runnable_isas()) {
+    IsaGuard guard(isa);
+    for (const Case& c : cases) check_case(c, nullptr);
+  }
+}
+
+TEST(GemmPacked, EveryIsaMatchesReferenceThreaded) {
+  k::ThreadPool pool({3, 20});
+  const Case cases[] = {{300, 256, 70, k::Act::LeakyReLU, true, true},
+                        {10, 256, 256, k::Act::None, true, false},
+                        {1, 2048, 64, k::Act::ReLU, true, true}};
+  for (k::Isa isa : runnable_isas()) {
+    IsaGuard guard(isa);
+    for (const Case& c : cases) check_case(c, &pool);
+  }
+}
+
+TEST(GemmPacked, ResultIsBitIdenticalForAnyThreadCount) {
+  const int m = 61, n = 1100, kk = 600;  // several K blocks, row and column blocks, edge tiles
+  auto x = rnd(size_t(m) * kk, 11), w = rnd(size_t(n) * kk, 12), b = rnd(n, 13);
+  std::vector<float> packed(k::packed_weight_floats(n, kk));
+  k::pack_weight_nk(n, kk, w.data(), packed.data());
+  k::GemmEpilogue ep;
+  ep.bias = b.data();
+  ep.act = k::Act::LeakyReLU;
+  for (k::Isa isa : runnable_isas()) {
+    IsaGuard guard(isa);
+    std::vector<float> y0(size_t(m) * n);
+    k::gemm_packed(m, n, kk, x.data(), kk, packed.data(), y0.data(), n, ep, nullptr);
+    for (int threads : {1, 2, 3}) {
+      k::ThreadPool pool({threads, 20});
+      const k::GemmPlan plan = k::plan_gemm(m, n, kk, threads);
+      if (threads > 1) {
+        EXPECT_GT(plan.row_blocks * plan.col_blocks, 1);
+      }
+      std::vector<float> y(size_t(m) * n, 0.0f);
+      k::gemm_packed(m, n, kk, x.data(), kk, packed.data(), y.data(), n, ep, &pool);
+      EXPECT_EQ(std::memcmp(y.data(), y0.data(), y.size() * sizeof(float)), 0)
+          << k::isa_name(isa) << " threads " << threads;
+    }
+  }
+}
+
+TEST(GemmPacked, AtLeastTwoIsasTestedOnX86) {
+  // Guards against a build where the SIMD paths are silently absent (the tests above would pass
+  // on scalar alone).
+#if OSMI_KERNELS_X86
+  EXPECT_GE(runnable_isas().size(), 2u);
+#else
+  GTEST_SKIP() << "not x86";
+#endif
+}
