@@ -55,6 +55,9 @@ def check_golden(test, golden_path, ckpt_path):
     for k, v in regen.items():
         test.assertTrue(torch.equal(gold[k], torch.from_numpy(v)), k)
     test.assertEqual(gold["img_u8"].dtype, torch.uint8)
+    for k in ("h_llp", "h_vci"):
+        if k in gold:
+            test.assertAlmostEqual(float(gold[k].double().norm()), 1.0, places=6)  # ada-002-like unit norm
     torch.testing.assert_close(gold["img"][0], gold["img_u8"].permute(2, 0, 1).float() * np.float32(cfg.pixel_scale))
     with torch.no_grad():
         y, dbg = model(**{k: gold[k] for k in INPUTS if k in gold}, return_intermediates=True)

@@ -44,6 +44,15 @@ class RoundTripTest(unittest.TestCase):
             self.assertEqual(got[k].shape, v.shape, k)
             self.assertTrue(torch.equal(got[k], v), k)
 
+    def test_numpy_arrays_are_accepted(self):
+        arr = np.arange(6, dtype=np.float64).reshape(2, 3)
+        given = {"n": arr}
+        save_file(given, self.path)
+        got, meta = load_file(self.path)
+        self.assertIs(given["n"], arr)  # the caller's dict is left alone
+        self.assertEqual(meta, {})
+        np.testing.assert_array_equal(got["n"].numpy(), arr)
+
     def test_dtype_override_casts(self):
         save_file({"w": torch.tensor([1.5, -2.25, 3.0])}, self.path, dtypes={"w": "BF16"})
         got, _ = load_file(self.path)
