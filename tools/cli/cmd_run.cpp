@@ -13,9 +13,9 @@
 #include "io/npy.h"
 #include "io/ply.h"
 #include "io/seg_provider.h"
-#include "osmi/kernels/reference.h"
 #include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
+#include "osmi/pipeline.h"
 #include "osmi/session.h"
 
 namespace osmi::cli {
@@ -55,10 +55,6 @@ std::vector<float> load_features(const std::string& flag, const std::string& pat
   return v;
 }
 
-void set_input(Session& s, const std::string& name, const std::vector<float>& v) {
-  Status st = s.set_input(name, v.data(), v.size());
-  if (!st.ok()) throw std::runtime_error(st.message());
-}
 
 }  // namespace
 
@@ -111,25 +107,20 @@ int cmd_run(const std::vector<std::string>& argv) {
 
   const auto t_pre = Clock::now();
   cv::Mat image = io::read_rgb_image("--image", image_path);
-  std::vector<float> img(size_t(3) * H * W);
-  io::rgb_to_planar(image, W, H, cfg.pixel_scale(), img.data());
-  std::vector<float> seg;
+  cv::Mat seg_image;
   std::string seg_provider = "unused";
   if (cfg.use_seg()) {
-    // No --seg: the built-in graph segmentation stands in for SAM (seg_provider.h), on the frame
-    // at the model's input size so its scale matches training.
-    cv::Mat s;
     if (args.has("--seg")) {
-      s = io::read_rgb_image("--seg", args.str("--seg"));
+      seg_image = io::read_rgb_image("--seg", args.str("--seg"));
       seg_provider = "file";
     } else {
+      // No --seg: the built-in graph segmentation stands in for SAM (seg_provider.h), run on the
+      // frame at the model's input size so segment scales match what the model saw in training.
       cv::Mat small;
       cv::resize(image, small, cv::Size(W, H), 0, 0, cv::INTER_AREA);
-      s = io::builtin_segmentation(small);
+      seg_image = io::builtin_segmentation(small);
       seg_provider = "builtin_graph_segmentation";
     }
-    seg.resize(img.size());
-    io::rgb_to_planar(s, W, H, cfg.pixel_scale(), seg.data());
   }
   std::vector<float> llp = load_features("--llp", args.str("--llp"), 1, cfg.d_llp());
   std::vector<float> vci, ova;
@@ -140,6 +131,7 @@ int cmd_run(const std::vector<std::string>& argv) {
     ova = load_features("--ova", args.str("--ova"), cfg.n_near(), cfg.d_os());
     ova_provider = "npy";
   } else if (cfg.use_ova()) {
+    // The PLY reader selects the nearest points itself so that only their features are decoded.
     const std::vector<double> cam = parse_triple("--camera", args.str("--camera"));
     io::PlyNearest near;
     Status ps = io::read_ply_nearest(args.str("--points"), cam.data(), static_cast<size_t>(cfg.n_near()),
@@ -149,56 +141,64 @@ int cmd_run(const std::vector<std::string>& argv) {
     cloud_points = near.num_points;
     ova_provider = "ply_nearest";
   }
+  const double decode_ms = ms_since(t_pre);
 
-  SessionOptions so;
-  so.threads = threads;
-  std::unique_ptr<Session> session;
-  st = Session::create(*model, so, &session);
+  auto view = [](const cv::Mat& m) {
+    ImageView v;
+    v.data = m.data;
+    v.width = m.cols;
+    v.height = m.rows;
+    v.channels = 3;
+    v.stride = m.step[0];
+    return v;
+  };
+  PipelineOptions po;
+  po.session.threads = threads;
+  po.max_image_width = std::max(image.cols, seg_image.cols);
+  po.max_image_height = std::max(image.rows, seg_image.rows);
+  po.want_mask = args.has("--mask") || args.has("--overlay");
+  po.budget_ms = has_budget ? budget : 0.0;
+  std::unique_ptr<Pipeline> pipeline;
+  st = Pipeline::create(*model, po, &pipeline);
   if (!st.ok()) throw std::runtime_error(st.message());
-  set_input(*session, "img", img);
-  if (cfg.use_seg()) set_input(*session, "seg", seg);
-  set_input(*session, "h_llp", llp);
-  if (cfg.use_vci()) set_input(*session, "h_vci", vci);
-  if (cfg.use_ova()) set_input(*session, "ova_feats", ova);
-  const double pre_ms = ms_since(t_pre);
-
-  RunStats rs;
-  st = session->run(&rs);
-  if (!st.ok()) throw std::runtime_error(st.message());
-
-  const auto t_post = Clock::now();
-  size_t count = 0;
-  const float* y = session->output_data("vertices", &count);
-  if (!y || count % 2) throw std::runtime_error("model has no [N,2] output named 'vertices'");
-  const int n = static_cast<int>(count / 2);
-  // §10.1: x = u * W_in, mapped back to the original image: x / s_x with s_x = W_in / W_orig.
-  const int ow = image.cols, oh = image.rows;
-  std::vector<double> xy(count);
-  for (int i = 0; i < n; ++i) {
-    xy[2 * i] = double(y[2 * i]) * W * (double(ow) / W);
-    xy[2 * i + 1] = double(y[2 * i + 1]) * H * (double(oh) / H);
+  FrameInputs in;
+  in.image = view(image);
+  ImageView seg_view;
+  if (cfg.use_seg()) {
+    seg_view = view(seg_image);
+    in.seg = &seg_view;
   }
+  in.h_llp = llp.data();
+  if (cfg.use_vci()) in.h_vci = vci.data();
+  if (cfg.use_ova()) in.ova_feats = ova.data();
+  FrameResult fr;
+  st = pipeline->run(in, &fr);
+  if (!st.ok()) throw std::runtime_error(st.message());
+
+  const auto t_out = Clock::now();
+  const int n = fr.num_vertices;
+  const int ow = fr.width, oh = fr.height;
+  std::vector<double> xy(fr.vertices_px, fr.vertices_px + 2 * n);
   std::vector<uint8_t> mask;
-  const bool want_mask = args.has("--mask") || args.has("--overlay");
-  if (want_mask) {
-    mask.resize(size_t(ow) * oh);
-    std::vector<double> scratch(n);
-    kernels::rasterize_polygon_evenodd(n, xy.data(), oh, ow, mask.data(), scratch.data());
+  if (po.want_mask) {
+    mask.assign(fr.mask, fr.mask + size_t(ow) * oh);
     if (args.has("--mask")) io::write_mask_png(args.str("--mask"), mask, ow, oh);
     if (args.has("--overlay")) io::write_overlay(args.str("--overlay"), image, mask, xy, "");
   }
-  const double post_ms = ms_since(t_post);
-  const double total_ms = pre_ms + rs.total_ms + post_ms;
+  const double write_ms = ms_since(t_out);
+  const double pre_ms = decode_ms + fr.preprocess_ms, post_ms = fr.postprocess_ms + write_ms;
+  const double total_ms = pre_ms + fr.inference.total_ms + post_ms;
   const bool met = !has_budget || total_ms <= budget;
-
+  const float* y = fr.vertices_normalized;
+  RunStats& rs = fr.inference;
   if (args.has("--json")) {
     nlohmann::json verts = nlohmann::json::array(), norm = nlohmann::json::array();
     for (int i = 0; i < n; ++i) {
       verts.push_back({xy[2 * i], xy[2 * i + 1]});
       norm.push_back({double(y[2 * i]), double(y[2 * i + 1])});
     }
-    nlohmann::json timing = {{"total", total_ms}, {"preprocess", pre_ms}, {"inference", rs.total_ms},
-                             {"postprocess", post_ms}, {"model_load", load_ms}};
+    nlohmann::json timing = {{"total", total_ms}, {"preprocess", pre_ms}, {"decode_inputs", decode_ms},
+                             {"inference", rs.total_ms}, {"postprocess", post_ms}, {"model_load", load_ms}};
     for (int s = 0; s < kNumStages; ++s)
       if (rs.stage_ms[s] > 0) timing[stage_name(s)] = rs.stage_ms[s];
     nlohmann::json j = {{"vertices", verts},
@@ -206,7 +206,7 @@ int cmd_run(const std::vector<std::string>& argv) {
                         {"image_size", {ow, oh}},
                         {"model_input_size", {W, H}},
                         {"timing_ms", timing},
-                        {"arena_bytes", session->arena_bytes()},
+                        {"arena_bytes", pipeline->session().arena_bytes()},
                         {"threads", threads},
                         {"budget_ms", has_budget ? nlohmann::json(budget) : nlohmann::json(nullptr)},
                         {"deadline_met", met},
@@ -215,7 +215,7 @@ int cmd_run(const std::vector<std::string>& argv) {
                                        {"vci", cfg.use_vci() ? "npy" : "unused"},
                                        {"ova", ova_provider}}}};
     if (cloud_points) j["point_cloud_points"] = cloud_points;
-    if (want_mask) {
+    if (po.want_mask) {
       size_t area = 0;
       for (uint8_t m : mask) area += m != 0;
       j["mask_area_pixels"] = area;

@@ -36,8 +36,10 @@ uint64_t op_macs(const fb::Model& m, const fb::Op& op) {
       return numel(m, w) * static_cast<uint64_t>(dim(m, out0, 1) * dim(m, out0, 2));
     }
     case fb::OpOptions::LinearOptions: {
+      // x may be [K] or [M,K]: M = numel(x) / K, each row uses every weight once.
       const int w = op.weights()->Get(0);
-      return numel(m, w) * static_cast<uint64_t>(dim(m, in(0), 0));
+      const uint64_t k = static_cast<uint64_t>(dim(m, w, 1));
+      return numel(m, w) * (numel(m, in(0)) / k);
     }
     case fb::OpOptions::MultiHeadAttentionOptions:
       return mha_macs(dim(m, in(0), 0), dim(m, in(1), 0), dim(m, in(0), 1));
