@@ -23,7 +23,8 @@ target_compile_definitions(osmi_convert_e2e_tests PRIVATE
 if(OSMI_HAVE_TORCH)
   target_compile_definitions(osmi_convert_e2e_tests PRIVATE OSMI_HAVE_TORCH=1)
 endif()
-target_link_libraries(osmi_convert_e2e_tests PRIVATE osmi_converter osmi_runtime GTest::gtest_main)
+target_link_libraries(osmi_convert_e2e_tests PRIVATE osmi_converter osmi_runtime
+                      nlohmann_json::nlohmann_json GTest::gtest_main)
 add_dependencies(osmi_convert_e2e_tests osmi-convert)
 gtest_discover_tests(osmi_convert_e2e_tests TEST_PREFIX "converter." DISCOVERY_TIMEOUT 60
                      PROPERTIES TIMEOUT 300)

@@ -9,7 +9,13 @@
 #include <filesystem>
 #include <fstream>
 
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "checkpoint.h"
 #include "convert.h"
+#include "graph/osmi3d_graph.h"
+#include "graph/weight_spec.h"
 #include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
 #include "osmi/session.h"
@@ -132,49 +138,108 @@ TEST(ConvertE2E, CommittedTinyGolden) {
   EXPECT_LE(err, 1e-4);
 }
 
-// Demo config, generated live by the PyTorch reference (spec §13 weight round trip). The float32
-// golden of this deep random model carries its own rounding error (MEASURED ~1.1e-4 against the
-// same model in float64, while the runtime, accumulating in double, is ~1.4e-5 from float64). So:
-// runtime vs float64 PyTorch <= 1e-4 (spec §13), and runtime vs the float32 golden <= 1e-4 plus
-// the golden's own measured deviation from float64.
+#ifdef OSMI_HAVE_TORCH
+// Runs tests/converter/live_reference.py for `config` (checkpoint seed 5 in `dtype`, golden seed
+// 6, a float64 run of the same model, models/count.py's counts), converts the checkpoint and checks:
+//  * params, MACs and every §8 row equal the PyTorch counter's, and the state_dict entry count;
+//  * runtime vs float64 PyTorch <= 1e-4 (spec §13), and runtime vs the float32 golden <= 1e-4
+//    plus the golden's own deviation from float64. Why both: the float32 golden of a deep random
+//    model carries its own rounding error (MEASURED ~1.1e-4 at the demo config with an earlier
+//    checkpoint generator, while the runtime, accumulating in double, stayed ~1.4e-5 from float64).
+void live_round_trip(const std::string& config, const std::string& tag,
+                     const std::string& dtype = "f32") {
+  const std::string dir = testing::temp_dir("live_" + tag);
+  const std::string cmd = std::string(OSMI_PYTHON) + " " +
+                          testing::repo_path("tests/converter/live_reference.py") + " " + config +
+                          " " + dir + " --dtype " + dtype;
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const std::string ck = dir + "/ck.safetensors", golden = dir + "/golden.safetensors";
+
+  std::ifstream count_file(dir + "/counts.json");
+  const nlohmann::json ref = nlohmann::json::parse(count_file, nullptr, false);
+  ASSERT_FALSE(ref.is_discarded()) << dir << "/counts.json";
+  graph::ModelConfig c;
+  {
+    st::File f;
+    ASSERT_TRUE(st::File::open(ck, &f).ok());
+    ASSERT_TRUE(resolve_config(f, "", &c).ok());
+  }
+  graph::Graph shapes;
+  ASSERT_TRUE(graph::build_osmi3d_graph(c, nullptr, &shapes).ok());
+  std::map<std::string, std::pair<uint64_t, uint64_t>> rows;
+  const std::vector<graph::WeightSpec> expected = graph::expected_weights(c);
+  size_t buffers = 0;
+  for (const graph::WeightSpec& w : expected) {
+    if (w.trainable) rows[graph::module_row(w.name)].first += static_cast<uint64_t>(w.numel());
+    if (!w.trainable) ++buffers;
+  }
+  for (const graph::Op& op : shapes.ops)
+    rows[graph::module_row(op.name)].second += graph::op_macs(shapes, op);
+  for (const auto& row : ref.at("rows")) {
+    const std::string m = row.at("module").get<std::string>();
+    EXPECT_EQ(rows[m].first, row.at("params").get<uint64_t>()) << tag << " " << m;
+    EXPECT_EQ(rows[m].second, row.at("macs").get<uint64_t>()) << tag << " " << m;
+  }
+  // state_dict entries = expected keys + one num_batches_tracked per BN (2 running buffers each).
+  EXPECT_EQ(expected.size() + buffers / 2, ref.at("state_dict_entries").get<size_t>()) << tag;
+
+  const std::string out = dir + "/m.osmi";
+  ConvertSummary sum;
+  Status s = convert_file(ck, out, &sum);
+  ASSERT_TRUE(s.ok()) << s.message();
+  EXPECT_EQ(sum.params, ref.at("params").get<uint64_t>());
+  EXPECT_EQ(sum.macs, ref.at("macs").get<uint64_t>());
+  std::vector<float> ours;
+  const double err32 = max_vertex_error(out, golden, &ours);
+  st::File g;
+  ASSERT_TRUE(st::File::open(golden, &g).ok());
+  const std::vector<float> f32 = st::to_f32(*g.find("vertices"));
+  ASSERT_EQ(ours.size(), f32.size());
+  std::vector<double> f64(f32.size());
+  std::ifstream in(dir + "/vertices_f64.bin", std::ios::binary);
+  in.read(reinterpret_cast<char*>(f64.data()), static_cast<std::streamsize>(f64.size() * sizeof(double)));
+  ASSERT_TRUE(in.good()) << dir << "/vertices_f64.bin";
+  double err64 = 0, golden_err = 0;
+  for (size_t i = 0; i < f64.size(); ++i) {
+    err64 = std::max(err64, std::abs(ours[i] - f64[i]));
+    golden_err = std::max(golden_err, std::abs(f32[i] - f64[i]));
+  }
+  std::printf("[e2e] %s live: runtime vs f64 %.3g, runtime vs f32 golden %.3g, f32 golden vs f64 %.3g\n",
+              tag.c_str(), err64, err32, golden_err);
+  EXPECT_LE(err64, 1e-4);
+  EXPECT_LE(err32, 1e-4 + golden_err);
+}
+#endif
+
+// Demo config (spec §13 weight round trip), generated live by the PyTorch reference.
 TEST(ConvertE2E, LiveDemoCheckpointMatchesPyTorch) {
 #ifndef OSMI_HAVE_TORCH
   GTEST_SKIP() << "no PyTorch: live demo parity skipped";
 #else
-  const std::string dir = testing::temp_dir("demo_live");
-  const std::string ck = dir + "/demo.safetensors", golden = dir + "/golden.safetensors";
-  const std::string ref64 = dir + "/vertices_f64.bin";
-  const std::string py = std::string(OSMI_PYTHON) + " " + testing::repo_path("models/");
-  const std::string gen = py + "make_checkpoint.py --config demo --seed 5 -o " + ck + " && " + py +
-                          "make_golden.py --checkpoint " + ck + " --seed 6 -o " + golden + " && " +
-                          OSMI_PYTHON + " " + testing::repo_path("tests/converter/f64_reference.py") +
-                          " " + ck + " " + golden + " " + ref64;
-  ASSERT_EQ(std::system(gen.c_str()), 0) << gen;
-  const std::string out = dir + "/demo.osmi";
-  ConvertSummary sum;
-  Status s = convert_file(ck, out, &sum);
-  ASSERT_TRUE(s.ok()) << s.message();
-  EXPECT_EQ(sum.params, 3401050u);
-  EXPECT_EQ(sum.macs, 71834368u);
-  std::vector<float> ours;
-  const double err32 = max_vertex_error(out, golden, &ours);
-  ASSERT_EQ(ours.size(), 20u);
-  std::vector<double> f64(20);
-  std::ifstream in(ref64, std::ios::binary);
-  in.read(reinterpret_cast<char*>(f64.data()), 20 * sizeof(double));
-  ASSERT_TRUE(in.good()) << ref64;
-  st::File g;
-  ASSERT_TRUE(st::File::open(golden, &g).ok());
-  const std::vector<float> f32 = st::to_f32(*g.find("vertices"));
-  double err64 = 0, golden_err = 0;
-  for (size_t i = 0; i < 20; ++i) {
-    err64 = std::max(err64, std::abs(ours[i] - f64[i]));
-    golden_err = std::max(golden_err, std::abs(f32[i] - f64[i]));
+  live_round_trip(testing::repo_path("models/configs/demo.json"), "demo");
+#endif
+}
+
+// §15 ablations at the tiny config, and a BF16 checkpoint: the PyTorch reference's key lists,
+// counts and outputs agree with the converter's graph for every switch.
+TEST(ConvertE2E, LiveAblationsAndBf16MatchPyTorch) {
+#ifndef OSMI_HAVE_TORCH
+  GTEST_SKIP() << "no PyTorch: live ablation parity skipped";
+#else
+  live_round_trip(testing::repo_path("models/configs/tiny.json"), "tiny_bf16", "bf16");
+  const graph::ModelConfig tiny = testing::load_named_config("tiny");
+  struct Case { const char* tag; bool vci, ova, seg; };
+  for (const Case& k : {Case{"no_vci", false, true, true}, Case{"no_ova", true, false, true},
+                        Case{"no_seg", true, true, false}, Case{"none", false, false, false}}) {
+    graph::ModelConfig c = tiny;
+    c.use_vci = k.vci;
+    c.use_ova = k.ova;
+    c.use_seg = k.seg;
+    c.d_sbae = c.c3() * c.branches();
+    const std::string path = testing::temp_dir(std::string("cfg_") + k.tag) + "/config.json";
+    std::ofstream(path) << graph::config_to_json(c);
+    live_round_trip(path, k.tag);
   }
-  std::printf("[e2e] demo live: runtime vs f64 %.3g, runtime vs f32 golden %.3g, f32 golden vs f64 %.3g\n",
-              err64, err32, golden_err);
-  EXPECT_LE(err64, 1e-4);
-  EXPECT_LE(err32, 1e-4 + golden_err);
 #endif
 }
 
