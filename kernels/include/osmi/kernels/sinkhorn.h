@@ -1,0 +1,44 @@
+// Vectorised log-domain Sinkhorn (spec §11): the exact schedule of sinkhorn_log_ref (POT 0.8
+// sinkhorn_log: column update, row update, marginal check on every 10th iteration from it = 0,
+// result <C, P~> without the entropy term), with SIMD log-sum-exp along rows and columns on the
+// active ISA (dispatch.h) and vmath's exp/log (<= 1.5 / 2.5 ulp).
+//
+// Differences from the reference are rounding only: M~ = -C/reg is formed once with the same
+// double division; exp/log are vmath's instead of libm's and sums run in lane order. Measured
+// against sinkhorn_log_ref on random 10x10 point sets at reg = 0.01 (sinkhorn_simd_test):
+// |dL| / L <= 1e-12 and the same iteration count. No allocation; scratch from the caller.
+#pragma once
+#include <cstddef>
+
+#include "osmi/kernels/reference.h"
+
+namespace osmi::kernels {
+
+// float64, one problem. a [n1], b [n2], cost [n1][n2] row-major.
+size_t sinkhorn_log_scratch_doubles(int n1, int n2);
+SinkhornResult sinkhorn_log(int n1, int n2, const double* a, const double* b, const double* cost,
+                            double reg, int max_iter, double tol, double* scratch);
+
+// float32 variant of the same algorithm (all arithmetic in float). Against the float64
+// reference: |dL| <= 1e-4 (spec §11's float32 tolerance; measured far below). A float32
+// marginal error cannot fall much below 1e-7, so with tol = 1e-9 it runs max_iter iterations.
+size_t sinkhorn_log_f32_scratch_floats(int n1, int n2);
+SinkhornResult sinkhorn_log_f32(int n1, int n2, const float* a, const float* b, const float* cost,
+                                float reg, int max_iter, float tol, float* scratch);
+
+// Many problems of one size at once (e.g. the eval loop's 10x10 problems), float64, SIMD across
+// problems: lane p of a vector is problem p of a group of 8 (AVX-512), 4 (AVX2), 2 (NEON), so
+// every lane runs exactly the single-problem schedule; each problem stops at its own check (its
+// iterate is frozen there) and the group ends when all have stopped. a [count][n1],
+// b [count][n2], cost [count][n1][n2]; results [count].
+size_t sinkhorn_log_batch_scratch_doubles(int n1, int n2);
+void sinkhorn_log_batch(int count, int n1, int n2, const double* a, const double* b,
+                        const double* cost, double reg, int max_iter, double tol,
+                        SinkhornResult* results, double* scratch);
+
+// Point-set form of sinkhorn_log (uniform weights, Euclidean cost), as sinkhorn_points_ref.
+size_t sinkhorn_points_scratch_doubles_simd(int n1, int n2);
+SinkhornResult sinkhorn_points(int n1, const double* src, int n2, const double* dst, double reg,
+                               int max_iter, double tol, double* scratch);
+
+}  // namespace osmi::kernels

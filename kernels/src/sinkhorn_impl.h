@@ -1,0 +1,252 @@
+// Log-domain Sinkhorn templates over the vexp_simd.h traits (private; instantiated per ISA in
+// sinkhorn__<isa>.cpp and with the one-lane traits in sinkhorn.cpp).
+//
+// Single problem: M~ = -C/reg is stored twice, row-major [n1][p2] and transposed [n2][p1], so
+// both the column update (LSE over i, vector across j) and the row update (LSE over j, vector
+// across i) are vertical SIMD with no horizontal reductions. Every lane accumulates over k in the
+// reference's order, so only exp/log rounding differs from sinkhorn_log_ref. Padding lanes hold
+// M~ = 0 and weights 1, stay finite, and are never read as a broadcast operand.
+// Batch: lane p = problem p of a group, layout [element][lane]; same per-lane arithmetic.
+#pragma once
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "osmi/kernels/reference.h"
+#include "vexp_simd.h"
+
+namespace osmi::kernels {
+namespace {
+
+constexpr int kSinkPad = 16;    // single problem: rows padded for the widest vector (16 floats)
+constexpr int kSinkLanes = 8;   // batch: problems per group, the widest double vector
+inline int sink_pad(int n) { return (n + kSinkPad - 1) / kSinkPad * kSinkPad; }
+inline int round_up(int n, int m) { return (n + m - 1) / m * m; }
+
+template <typename S>
+size_t sinkhorn_single_scratch(int n1, int n2) {
+  const size_t p1 = sink_pad(n1), p2 = sink_pad(n2);
+  // M [n1][p2] | MT [n2][p1] | f, loga [p1] | g, logb, col [p2]
+  return static_cast<size_t>(n1) * p2 + static_cast<size_t>(n2) * p1 + 2 * p1 + 3 * p2;
+}
+
+inline size_t sinkhorn_batch_scratch(int n1, int n2) {
+  // M [n1*n2] | f, loga, f_final [n1] | g, logb, b, g_final [n2], each x kSinkLanes
+  return (static_cast<size_t>(n1) * n2 + 3 * static_cast<size_t>(n1) + 4 * static_cast<size_t>(n2)) *
+         kSinkLanes;
+}
+
+// scipy's logsumexp shift: a non-finite max is replaced by 0 (z - z is 0 only when z is finite).
+template <typename T>
+inline typename T::V finite_or_zero(typename T::V z) {
+  return T::select(T::eq(T::sub(z, z), T::zero()), z, T::zero());
+}
+
+// out[c] = logw[c] - LSE_k(src[k][c] + h[k]), k < count, for lanes c < lanes (multiple of N).
+template <typename T>
+inline void lse_update(int count, int lanes, const typename T::S* src, int ld,
+                       const typename T::S* h, const typename T::S* logw, typename T::S* out) {
+  using S = typename T::S;
+  using V = typename T::V;
+  for (int c = 0; c < lanes; c += T::N) {
+    V zmax = T::set1(-std::numeric_limits<S>::infinity());
+    for (int k = 0; k < count; ++k)
+      zmax = T::max(zmax, T::add(T::load(src + static_cast<size_t>(k) * ld + c), T::set1(h[k])));
+    zmax = finite_or_zero<T>(zmax);
+    V sum = T::zero();
+    for (int k = 0; k < count; ++k) {
+      const V z = T::add(T::load(src + static_cast<size_t>(k) * ld + c), T::set1(h[k]));
+      sum = T::add(sum, vexp<T>(T::sub(z, zmax)));
+    }
+    T::store(out + c, T::sub(T::load(logw + c), T::add(vlog<T>(sum), zmax)));
+  }
+}
+
+// ||col - b||_2, col_j = sum_i exp(M~_ij + f_i + g_j) (in the reference's order).
+template <typename T>
+inline double single_marginal(int n1, int n2, int lanes, const typename T::S* m, int ld,
+                              const typename T::S* f, const typename T::S* g,
+                              const typename T::S* b, typename T::S* col) {
+  using S = typename T::S;
+  for (int c = 0; c < lanes; c += T::N) {
+    typename T::V acc = T::zero();
+    for (int i = 0; i < n1; ++i)
+      acc = T::add(acc, vexp<T>(T::add(T::add(T::load(m + static_cast<size_t>(i) * ld + c),
+                                                T::set1(f[i])),
+                                         T::load(g + c))));
+    T::store(col + c, acc);
+  }
+  S sq = 0;
+  for (int j = 0; j < n2; ++j) sq += (col[j] - b[j]) * (col[j] - b[j]);
+  return std::sqrt(static_cast<double>(sq));
+}
+
+template <typename T>
+SinkhornResult sinkhorn_single(int n1, int n2, const typename T::S* a, const typename T::S* b,
+                               const typename T::S* cost, typename T::S reg, int max_iter,
+                               typename T::S tol, typename T::S* scratch) {
+  using S = typename T::S;
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  if (n1 <= 0 || n2 <= 0 || !(reg > 0) || max_iter < 0) return {kNaN, 0, kNaN};
+  const int p1 = sink_pad(n1), p2 = sink_pad(n2);
+  const int l1 = round_up(n1, T::N), l2 = round_up(n2, T::N);
+  S* m = scratch;
+  S* mt = m + static_cast<size_t>(n1) * p2;
+  S* f = mt + static_cast<size_t>(n2) * p1;
+  S* loga = f + p1;
+  S* g = loga + p1;
+  S* logb = g + p2;
+  S* col = logb + p2;
+  std::fill(m, col + p2, S(0));
+  for (int i = 0; i < n1; ++i)
+    for (int j = 0; j < n2; ++j) {
+      const S v = -cost[static_cast<size_t>(i) * n2 + j] / reg;  // POT's Mr = -M / reg
+      m[static_cast<size_t>(i) * p2 + j] = v;
+      mt[static_cast<size_t>(j) * p1 + i] = v;
+    }
+  for (int i = 0; i < n1; ++i) loga[i] = std::log(a[i]);
+  for (int j = 0; j < n2; ++j) logb[j] = std::log(b[j]);
+
+  SinkhornResult result{0.0, max_iter, kNaN};
+  bool checked = false;
+  for (int it = 0; it < max_iter; ++it) {
+    lse_update<T>(n1, l2, m, p2, f, logb, g);   // g_j = log b_j - LSE_i(M~_ij + f_i)
+    lse_update<T>(n2, l1, mt, p1, g, loga, f);  // f_i = log a_i - LSE_j(M~_ij + g_j)
+    if (it % 10 == 0) {
+      result.marginal_error = single_marginal<T>(n1, n2, l2, m, p2, f, g, b, col);
+      checked = true;
+      if (result.marginal_error < tol) {
+        result.iterations = it + 1;
+        break;
+      }
+    }
+  }
+  if (!checked) result.marginal_error = single_marginal<T>(n1, n2, l2, m, p2, f, g, b, col);
+  S total = 0;
+  for (int i = 0; i < n1; ++i) {
+    for (int c = 0; c < l2; c += T::N)
+      T::store(col + c, vexp<T>(T::add(T::add(T::load(m + static_cast<size_t>(i) * p2 + c),
+                                              T::set1(f[i])),
+                                       T::load(g + c))));
+    for (int j = 0; j < n2; ++j) total += cost[static_cast<size_t>(i) * n2 + j] * col[j];
+  }
+  result.cost = total;
+  return result;
+}
+
+template <typename T>
+void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
+                    const double* cost, double reg, int max_iter, double tol,
+                    SinkhornResult* results, double* scratch) {
+  using V = typename T::V;
+  constexpr int W = T::N;
+  static_assert(W <= kSinkLanes);
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  if (count <= 0) return;
+  if (n1 <= 0 || n2 <= 0 || !(reg > 0.0) || max_iter < 0) {
+    for (int p = 0; p < count; ++p) results[p] = {kNaN, 0, kNaN};
+    return;
+  }
+  const size_t nn = static_cast<size_t>(n1) * n2;
+  double* m = scratch;
+  double* f = m + nn * W;
+  double* loga = f + n1 * W;
+  double* ff = loga + n1 * W;
+  double* g = ff + n1 * W;
+  double* logb = g + n2 * W;
+  double* bl = logb + n2 * W;
+  double* gf = bl + n2 * W;
+  auto mat = [&](int i, int j) { return T::load(m + (static_cast<size_t>(i) * n2 + j) * W); };
+
+  for (int p0 = 0; p0 < count; p0 += W) {
+    const int lanes = std::min(W, count - p0);
+    // Lanes past the batch end replicate the last problem (valid numbers, results ignored).
+    for (int l = 0; l < W; ++l) {
+      const size_t p = static_cast<size_t>(p0 + std::min(l, lanes - 1));
+      for (size_t e = 0; e < nn; ++e) m[e * W + l] = -cost[p * nn + e] / reg;
+      for (int i = 0; i < n1; ++i) loga[i * W + l] = std::log(a[p * n1 + i]);
+      for (int j = 0; j < n2; ++j) {
+        bl[j * W + l] = b[p * n2 + j];
+        logb[j * W + l] = std::log(b[p * n2 + j]);
+      }
+    }
+    std::fill(f, f + n1 * W, 0.0);
+    std::fill(g, g + n2 * W, 0.0);
+    bool done[kSinkLanes] = {};
+    int iters[kSinkLanes];
+    double err[kSinkLanes];
+    for (int l = 0; l < W; ++l) iters[l] = max_iter, err[l] = kNaN;
+    int remaining = lanes;
+
+    auto marginal_sq = [&](double* out) {
+      V sq = T::zero();
+      for (int j = 0; j < n2; ++j) {
+        V acc = T::zero();
+        for (int i = 0; i < n1; ++i)
+          acc = T::add(acc, vexp<T>(T::add(T::add(mat(i, j), T::load(f + i * W)),
+                                           T::load(g + j * W))));
+        const V d = T::sub(acc, T::load(bl + j * W));
+        sq = T::add(sq, T::mul(d, d));
+      }
+      T::store(out, sq);
+    };
+
+    for (int it = 0; it < max_iter && remaining > 0; ++it) {
+      for (int j = 0; j < n2; ++j) {
+        V zmax = T::set1(-INFINITY);
+        for (int i = 0; i < n1; ++i) zmax = T::max(zmax, T::add(mat(i, j), T::load(f + i * W)));
+        zmax = finite_or_zero<T>(zmax);
+        V sum = T::zero();
+        for (int i = 0; i < n1; ++i)
+          sum = T::add(sum, vexp<T>(T::sub(T::add(mat(i, j), T::load(f + i * W)), zmax)));
+        T::store(g + j * W, T::sub(T::load(logb + j * W), T::add(vlog<T>(sum), zmax)));
+      }
+      for (int i = 0; i < n1; ++i) {
+        V zmax = T::set1(-INFINITY);
+        for (int j = 0; j < n2; ++j) zmax = T::max(zmax, T::add(mat(i, j), T::load(g + j * W)));
+        zmax = finite_or_zero<T>(zmax);
+        V sum = T::zero();
+        for (int j = 0; j < n2; ++j)
+          sum = T::add(sum, vexp<T>(T::sub(T::add(mat(i, j), T::load(g + j * W)), zmax)));
+        T::store(f + i * W, T::sub(T::load(loga + i * W), T::add(vlog<T>(sum), zmax)));
+      }
+      if (it % 10 == 0) {
+        double sq[kSinkLanes];
+        marginal_sq(sq);
+        for (int l = 0; l < lanes; ++l) {
+          if (done[l]) continue;
+          err[l] = std::sqrt(sq[l]);
+          if (err[l] < tol) {  // freeze this problem's iterate at its own stopping check
+            done[l] = true;
+            iters[l] = it + 1;
+            --remaining;
+            for (int i = 0; i < n1; ++i) ff[i * W + l] = f[i * W + l];
+            for (int j = 0; j < n2; ++j) gf[j * W + l] = g[j * W + l];
+          }
+        }
+      }
+    }
+    if (max_iter == 0) {  // no check ran: report the violation of the returned (initial) plan
+      double sq[kSinkLanes];
+      marginal_sq(sq);
+      for (int l = 0; l < lanes; ++l) err[l] = std::sqrt(sq[l]);
+    }
+    for (int l = 0; l < lanes; ++l) {
+      if (!done[l]) {
+        for (int i = 0; i < n1; ++i) ff[i * W + l] = f[i * W + l];
+        for (int j = 0; j < n2; ++j) gf[j * W + l] = g[j * W + l];
+      }
+      const size_t p = static_cast<size_t>(p0 + l);
+      double total = 0.0;
+      for (int i = 0; i < n1; ++i)
+        for (int j = 0; j < n2; ++j) {
+          const double z = (m[(static_cast<size_t>(i) * n2 + j) * W + l] + ff[i * W + l]) + gf[j * W + l];
+          total += cost[p * nn + static_cast<size_t>(i) * n2 + j] * vexp<F64x1>(z);
+        }
+      results[p] = {total, iters[l], err[l]};
+    }
+  }
+}
+
+}  // namespace
+}  // namespace osmi::kernels
