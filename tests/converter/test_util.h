@@ -7,7 +7,10 @@
 #include <map>
 #include <random>
 #include <string>
+#include <system_error>
 #include <vector>
+
+#include <unistd.h>
 
 #include "graph/config.h"
 #include "graph/weight_spec.h"
@@ -24,11 +27,25 @@ inline graph::ModelConfig load_named_config(const std::string& name) {
   return c;
 }
 
-// A fresh directory under the build tree's temp area, unique per test.
+// Directories made by temp_dir, removed when the test process exits.
+struct TempDirRegistry {
+  std::vector<std::filesystem::path> dirs;
+  ~TempDirRegistry() {
+    std::error_code ec;
+    for (const auto& d : dirs) std::filesystem::remove_all(d, ec);
+  }
+};
+inline TempDirRegistry& temp_dirs() {
+  static TempDirRegistry registry;
+  return registry;
+}
+
+// A fresh directory under the system temp area, unique per process and tag.
 inline std::string temp_dir(const std::string& tag) {
   auto p = std::filesystem::temp_directory_path() / ("osmi_converter_" + tag + "_" +
                                                       std::to_string(::getpid()));
   std::filesystem::create_directories(p);
+  temp_dirs().dirs.push_back(p);
   return p.string();
 }
 
