@@ -18,3 +18,7 @@ target_include_directories(osmi_runtime
   PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_CURRENT_BINARY_DIR}/generated
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(osmi_runtime PUBLIC osmi_kernels flatbuffers::flatbuffers)
+
+# Library usage example (issue 3): load once, run per frame from memory.
+add_executable(osmi_example_robot_loop ${CMAKE_CURRENT_SOURCE_DIR}/examples/robot_loop.cpp)
+target_link_libraries(osmi_example_robot_loop PRIVATE osmi_runtime)

@@ -13,7 +13,7 @@ else()
 endif()
 set(OSMI_TEST_DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
 
-foreach(sub io kernels runtime converter python tools text)
+foreach(sub io kernels runtime converter python tools text pipeline)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${sub}/CMakeLists.txt)
     add_subdirectory(${sub})
   endif()

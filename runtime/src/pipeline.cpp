@@ -71,6 +71,24 @@ struct Pipeline::Impl {
   }
 };
 
+ModelInputs model_inputs(const Model& model) {
+  ModelInputs m;
+  const fb::ModelConfig* c = model.graph().config();
+  if (!c) return m;
+  m.width = c->width();
+  m.height = c->height();
+  m.d_llp = c->d_llp();
+  m.d_vci = c->d_vci();
+  m.d_os = c->d_os();
+  m.n_near = c->n_near();
+  m.n_vertices = c->n_q();
+  m.use_seg = c->use_seg();
+  m.use_vci = c->use_vci();
+  m.use_ova = c->use_ova();
+  m.pixel_scale = c->pixel_scale();
+  return m;
+}
+
 Pipeline::Pipeline() : impl_(std::make_unique<Impl>()) {}
 Pipeline::~Pipeline() = default;
 const Session& Pipeline::session() const { return *impl_->session; }

@@ -56,6 +56,15 @@ struct PipelineOptions {
   const TextEmbedder* text_embedder = nullptr;
 };
 
+// The model's input contract in plain types (no FlatBuffers headers needed by callers).
+struct ModelInputs {
+  int width = 0, height = 0;         // network input W x H (spec "W", "H")
+  int d_llp = 0, d_vci = 0, d_os = 0, n_near = 0, n_vertices = 0;
+  bool use_seg = true, use_vci = true, use_ova = true;
+  double pixel_scale = 1.0;
+};
+ModelInputs model_inputs(const Model& model);
+
 struct FrameResult {
   int num_vertices = 0;
   const float* vertices_normalized = nullptr;  // [n][2] (u, v) exactly as the network output them
