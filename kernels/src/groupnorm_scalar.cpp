@@ -1,0 +1,16 @@
+#include "layernorm_impl.h"
+#include "layernorm_isa.h"
+
+namespace osmi::kernels {
+
+void groupnorm_tokens__scalar(int l, int c, int groups, const float* x, const float* gamma,
+                          const float* beta, float eps, float* y, float* scratch) {
+  groupnorm_tokens_t<F32x1>(l, c, groups, x, gamma, beta, eps, y, scratch);
+}
+
+void groupnorm_nchw__scalar(int c, int hw, int groups, const float* x, const float* gamma,
+                        const float* beta, float eps, float* y) {
+  groupnorm_nchw_t<F32x1>(c, hw, groups, x, gamma, beta, eps, y);
+}
+
+}  // namespace osmi::kernels
