@@ -43,13 +43,15 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
     return Status(StatusCode::kInvalidArgument, "-o is required");
   }
 
-  const bool read_weights = !o.weights.empty() && !(o.plan_only && !o.config.empty());
+  // With --weights the checkpoint is always fully checked, even for --plan-only.
+  const bool read_weights = !o.weights.empty();
   if (read_weights) {
     st::File file;
     Status s = st::File::open(o.weights, &file);
     if (!s.ok()) return s;
     if (!(s = resolve_config(file, o.config, &config)).ok()) return s;
-    if (!(s = read_checkpoint(file, config, &weights)).ok()) return Status(s.code(), o.weights + ": " + s.message());
+    if (!(s = read_checkpoint(file, config, &weights)).ok())
+      return Status(s.code(), o.weights + ": " + s.message());
   } else {
     Status s = graph::load_config_file(o.config, &config);
     if (!s.ok()) return s;

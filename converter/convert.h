@@ -16,7 +16,9 @@ struct ConvertOptions {
   std::string darknet_img;  // optional Darknet .weights for sbae.vis_enc_img
   std::string darknet_seg;  // optional Darknet .weights for sbae.vis_enc_seg
   std::string output;       // .osmi path (required unless plan_only)
-  bool plan_only = false;   // build from the config alone, plan, write nothing
+  // Build and plan, write nothing. Needs --config or --weights; a checkpoint, when given, is
+  // still fully checked. Plans the paper config from its JSON alone.
+  bool plan_only = false;
 };
 
 struct ConvertSummary {

@@ -284,6 +284,9 @@ TEST(ConvertCli, BadInputsAreOneLineErrors) {
       {"--weights " + ck + " --darknet-img " + dir + "/short.weights -o " + dir + "/x.osmi",
        "too short for a Darknet header"},
       {"--weights " + ck + " -o /nonexistent/dir/x.osmi", "/nonexistent/dir/x.osmi"},
+      {"--plan-only", "--plan-only needs --config or --weights"},
+      {"--plan-only --weights " + ck + " -o " + dir + "/x.osmi", "--plan-only writes no file"},
+      {"--plan-only --weights " + missing, "missing otvp.vertex_head.bias"},
   };
   for (const auto& [args, needle] : cases) {
     const CliResult r = run_cli(args);
