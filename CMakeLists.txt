@@ -10,7 +10,8 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
 endif()
 
-option(OSMI_BUILD_TOOLS "Build osmi-convert and the osmi CLI (host tools; the CLI needs OpenCV)" ON)
+option(OSMI_BUILD_TOOLS "Build the osmi CLI (needs OpenCV for image I/O)" ON)
+option(OSMI_GTEST_FROM_SOURCE "Build GoogleTest from /usr/src/googletest (cross builds)" OFF)
 option(OSMI_BUILD_TESTS "Build the test suite" ON)
 option(OSMI_BUILD_BENCH "Build the Google Benchmark suite" ON)
 option(OSMI_WERROR "Treat warnings as errors" OFF)
@@ -28,14 +29,29 @@ endif()
 # Where the Python reference lives; tests run it with Debian's interpreter (python3-torch).
 set(OSMI_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with torch, numpy and POT")
 
-find_package(FlatBuffers REQUIRED)
+# FlatBuffers is used header-only (builder + verifier), so the same headers serve native and
+# cross builds; flatc runs on the build host to generate the schema header.
+find_path(OSMI_FLATBUFFERS_INCLUDE flatbuffers/flatbuffers.h REQUIRED)
+add_library(osmi_flatbuffers INTERFACE)
+# /usr/include is already on every compiler's path; adding it explicitly would put the host's
+# glibc headers ahead of a cross compiler's own.
+if(NOT OSMI_FLATBUFFERS_INCLUDE STREQUAL "/usr/include")
+  target_include_directories(osmi_flatbuffers SYSTEM INTERFACE ${OSMI_FLATBUFFERS_INCLUDE})
+endif()
 
 add_subdirectory(kernels)
 add_subdirectory(runtime)
+# The converter needs no OpenCV, so it builds for every target (a robot can convert on board).
+add_subdirectory(models)
+add_subdirectory(converter)
+# The osmi CLI needs OpenCV for image I/O; a cross build without a target OpenCV leaves it out.
 if(OSMI_BUILD_TOOLS)
-  add_subdirectory(models)
-  add_subdirectory(converter)
-  add_subdirectory(tools)
+  find_package(OpenCV QUIET COMPONENTS core imgproc imgcodecs ximgproc)
+  if(OpenCV_FOUND)
+    add_subdirectory(tools)
+  else()
+    message(STATUS "osmi: OpenCV (core, imgproc, imgcodecs, ximgproc) not found: the osmi CLI is not built")
+  endif()
 endif()
 if(OSMI_BUILD_TESTS)
   enable_testing()

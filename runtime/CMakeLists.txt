@@ -17,7 +17,7 @@ add_dependencies(osmi_runtime osmi_schema)
 target_include_directories(osmi_runtime
   PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_CURRENT_BINARY_DIR}/generated
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(osmi_runtime PUBLIC osmi_kernels flatbuffers::flatbuffers)
+target_link_libraries(osmi_runtime PUBLIC osmi_kernels osmi_flatbuffers)
 
 # Library usage example (issue 3): load once, run per frame from memory.
 add_executable(osmi_example_robot_loop ${CMAKE_CURRENT_SOURCE_DIR}/examples/robot_loop.cpp)
