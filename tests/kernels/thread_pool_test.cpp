@@ -103,3 +103,43 @@ TEST(ThreadPool, PinningIsHarmless) {
   pool.parallel_for(10, [&](int i) { s += i; });
   EXPECT_EQ(s.load(), 45);
 }
+
+TEST(ThreadPool, ParallelForTakesLvalueAndConstCallables) {
+  k::ThreadPool pool({2, 20});
+  std::atomic<int> s{0};
+  auto add = [&](int i) { s += i; };
+  pool.parallel_for(10, add);  // lvalue
+  const auto add_const = [&](int i) { s += 2 * i; };
+  pool.parallel_for(10, add_const);  // const lvalue
+  EXPECT_EQ(s.load(), 45 * 3);
+}
+
+TEST(ThreadPool, RunIndexedGivesEachThreadItsOwnIndex) {
+  // A thread index is never used by two chunks at the same time, and stays in [0, threads).
+  for (int threads : {1, 2, 3}) {
+    k::ThreadPool pool({threads, 20});
+    std::vector<std::atomic<int>> busy(threads);
+    for (auto& b : busy) b = 0;
+    struct Ctx {
+      std::vector<std::atomic<int>>* busy;
+      int threads;
+      std::atomic<int> bad{0}, ran{0};
+    } ctx{&busy, threads};
+    pool.run_indexed(
+        200,
+        [](void* c, int, int t) {
+          auto& x = *static_cast<Ctx*>(c);
+          if (t < 0 || t >= x.threads) {
+            ++x.bad;
+            return;
+          }
+          if ((*x.busy)[t].exchange(1) != 0) ++x.bad;
+          std::this_thread::sleep_for(std::chrono::microseconds(20));
+          (*x.busy)[t] = 0;
+          ++x.ran;
+        },
+        &ctx);
+    EXPECT_EQ(ctx.bad.load(), 0);
+    EXPECT_EQ(ctx.ran.load(), 200);
+  }
+}

@@ -6,6 +6,7 @@
 #pragma once
 #include <cstdint>
 #include <memory>
+#include <type_traits>
 
 namespace osmi::kernels {
 
@@ -30,9 +31,11 @@ class ThreadPool {
   // 0), so a kernel can give each thread its own slice of a caller-provided scratch buffer.
   void run_indexed(int n, void (*fn)(void* ctx, int chunk, int thread), void* ctx);
 
+  // f is called as f(chunk); it is used by reference and must outlive the call (it does).
   template <class F>
   void parallel_for(int n, F&& f) {
-    run(n, [](void* c, int i) { (*static_cast<F*>(c))(i); }, &f);
+    using Fn = std::remove_reference_t<F>;
+    run(n, [](void* c, int i) { (*static_cast<Fn*>(c))(i); }, const_cast<void*>(static_cast<const void*>(&f)));
   }
 
  private:
