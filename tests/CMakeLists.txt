@@ -25,8 +25,8 @@ endif()
 set(OSMI_TEST_DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
 
 set(osmi_test_dirs io kernels runtime converter text pipeline)
-if(TARGET osmi)
-  list(APPEND osmi_test_dirs tools)  # CLI tests need the osmi binary (OpenCV)
+if(TARGET osmi_image)
+  list(APPEND osmi_test_dirs tools)  # CLI tests drive the osmi binary with images (OpenCV)
 endif()
 if(NOT CMAKE_CROSSCOMPILING)
   list(APPEND osmi_test_dirs python)  # the PyTorch reference's own tests run on the host only

@@ -1,15 +1,31 @@
-# Host tools on top of the runtime: image I/O (OpenCV), .npy/.ply readers, the osmi CLI.
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs ximgproc)
+# Tools on top of the runtime: the osmi CLI, .npy/.ply readers and (with OpenCV) image I/O.
+# Without OpenCV (e.g. a cross build with no target OpenCV) `osmi info|ot|bench` still build, so
+# a robot can benchmark on board; `osmi run` then says it needs an OpenCV build.
 find_package(nlohmann_json REQUIRED)
+find_package(OpenCV QUIET COMPONENTS core imgproc imgcodecs ximgproc)
 
-add_library(osmi_io STATIC io/npy.cpp io/image_io.cpp io/ply.cpp io/seg_provider.cpp)
+add_library(osmi_io STATIC io/npy.cpp io/ply.cpp)
 target_include_directories(osmi_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(osmi_io PUBLIC osmi_runtime ${OpenCV_LIBS})
-target_include_directories(osmi_io SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(osmi_io PUBLIC osmi_runtime)
 
-add_executable(osmi cli/main.cpp cli/args.cpp cli/cmd_info.cpp cli/cmd_ot.cpp cli/cmd_run.cpp cli/cmd_bench.cpp cli/graph_stats.cpp)
+set(osmi_cli_sources cli/main.cpp cli/args.cpp cli/cmd_info.cpp cli/cmd_ot.cpp cli/cmd_bench.cpp cli/graph_stats.cpp)
+if(OpenCV_FOUND)
+  add_library(osmi_image STATIC io/image_io.cpp io/seg_provider.cpp)
+  target_include_directories(osmi_image PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+  target_include_directories(osmi_image SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+  target_link_libraries(osmi_image PUBLIC osmi_io ${OpenCV_LIBS})
+  list(APPEND osmi_cli_sources cli/cmd_run.cpp)
+else()
+  message(STATUS "osmi: OpenCV not found: `osmi run` is built without image support")
+  list(APPEND osmi_cli_sources cli/cmd_run_unavailable.cpp)
+endif()
+
+add_executable(osmi ${osmi_cli_sources})
 target_include_directories(osmi PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(osmi PRIVATE osmi_io osmi_runtime nlohmann_json::nlohmann_json)
+if(OpenCV_FOUND)
+  target_link_libraries(osmi PRIVATE osmi_image)
+endif()
 
 # The commit the binary was built from, for `osmi bench` reports.
 execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} rev-parse --short=12 HEAD
