@@ -1,0 +1,77 @@
+// attention_heads: K transposed per head into [dh][lk_pad] (so the score micro-tile reads keys
+// as vectors), then the flash core of the active ISA over (head, 48-row block) chunks.
+#include <algorithm>
+#include <cmath>
+
+#include "attention_isa.h"
+#include "osmi/kernels/attention.h"
+#include "osmi/kernels/dispatch.h"
+#include "osmi/kernels/thread_pool.h"
+
+namespace osmi::kernels {
+namespace {
+
+constexpr int kRowsPerChunk = 48;  // = kFlashMaxRows in flash_impl.h
+
+int lk_padded(int lk) { return (lk + 63) / 64 * 64; }
+
+// The vector cores need dh to be a whole number of vectors; otherwise the scalar core runs.
+FlashFn flash_for(int dh) {
+  switch (active_isa()) {
+#if defined(OSMI_KERNELS_X86)
+    case Isa::Avx512:
+      if (dh % 16 == 0) return flash_attention__avx512;
+      [[fallthrough]];
+    case Isa::Avx2:
+      if (dh % 8 == 0) return flash_attention__avx2;
+      break;
+#elif defined(OSMI_KERNELS_ARM) && defined(__aarch64__)
+    case Isa::Neon:
+      if (dh % 4 == 0) return flash_attention__neon;
+      break;
+#endif
+    default: break;
+  }
+  return flash_attention__scalar;
+}
+
+template <typename F>
+void run_chunks(ThreadPool* pool, int n, F&& f) {
+  if (!pool || pool->threads() == 1 || n == 1) {
+    for (int i = 0; i < n; ++i) f(i);
+  } else {
+    pool->parallel_for(n, [&f](int i) { f(i); });  // an rvalue: parallel_for takes F&&
+  }
+}
+
+}  // namespace
+
+size_t attention_heads_scratch_floats(int lk, int e) {
+  return static_cast<size_t>(e) * lk_padded(lk);
+}
+
+void attention_heads(int lq, int lk, int e, int heads, const float* q, int ldq, const float* k,
+                     int ldk, const float* v, int ldv, float* o, int ldo, float* scratch,
+                     ThreadPool* pool) {
+  if (lq <= 0 || lk <= 0) return;
+  const int dh = e / heads, lk_pad = lk_padded(lk);
+  float* kt = scratch;
+  run_chunks(pool, heads, [&](int h) {
+    float* kth = kt + static_cast<size_t>(h) * dh * lk_pad;
+    for (int d = 0; d < dh; ++d) {
+      float* row = kth + static_cast<size_t>(d) * lk_pad;
+      for (int j = 0; j < lk; ++j) row[j] = k[static_cast<size_t>(j) * ldk + h * dh + d];
+      std::fill(row + lk, row + lk_pad, 0.0f);
+    }
+  });
+  const FlashArgs a{lq, lk, dh, lk_pad, q, ldq, kt, v, ldv, o, ldo,
+                    static_cast<float>(1.0 / std::sqrt(static_cast<double>(dh)))};
+  const FlashFn fn = flash_for(dh);
+  const int blocks = (lq + kRowsPerChunk - 1) / kRowsPerChunk;
+  run_chunks(pool, heads * blocks, [&](int c) {
+    const int h = c % heads, b = c / heads;
+    fn(a, h, b * kRowsPerChunk, std::min(lq, (b + 1) * kRowsPerChunk));
+  });
+}
+
+}  // namespace osmi::kernels
