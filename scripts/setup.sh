@@ -8,6 +8,7 @@ PKGS=(
   libbenchmark-dev googletest libgtest-dev
   python3-torch python3-numpy python3-pot python3-pil python3-xxhash
   libopenblas-dev libdnnl-dev
+  g++-aarch64-linux-gnu g++-arm-linux-gnueabihf qemu-user
 )
 missing=()
 for p in "${PKGS[@]}"; do
