@@ -312,3 +312,35 @@ TEST(ConvertCli, BadInputsAreOneLineErrors) {
 
 }  // namespace
 }  // namespace osmi::convert
+
+namespace osmi::convert {
+namespace {
+
+// Full paper size (1.1 GB of random weights written from C++): conversion, Model::load with the
+// checksum, Session::create. Slow and memory hungry (about 5 GB), so not in the default suite:
+//   osmi_convert_e2e_tests --gtest_also_run_disabled_tests --gtest_filter='*PaperSize*'
+TEST(ConvertE2E, DISABLED_PaperSizeConvertsAndLoads) {
+  const graph::ModelConfig c = testing::load_named_config("paper");
+  const std::string dir = testing::temp_dir("paper");
+  const std::string ck = dir + "/paper.safetensors", out = dir + "/paper.osmi";
+  ASSERT_TRUE(st::write_file(ck, testing::random_checkpoint(c, 1, true), testing::config_metadata(c)).ok());
+  ConvertSummary sum;
+  Status s = convert_file(ck, out, &sum);
+  ASSERT_TRUE(s.ok()) << s.message();
+  EXPECT_EQ(sum.params, 278169794u);
+  EXPECT_EQ(sum.macs, 139065400320u);
+  std::unique_ptr<Model> model;
+  s = Model::load(out, LoadOptions{}, &model);
+  ASSERT_TRUE(s.ok()) << s.message();
+  std::unique_ptr<Session> session;
+  s = Session::create(*model, SessionOptions{}, &session);
+  ASSERT_TRUE(s.ok()) << s.message();
+  std::printf("[paper] file %llu B, weights %llu B, arena %llu B (lower bound %llu B)\n",
+              static_cast<unsigned long long>(sum.file_bytes),
+              static_cast<unsigned long long>(sum.weights_bytes),
+              static_cast<unsigned long long>(sum.arena_bytes),
+              static_cast<unsigned long long>(sum.lower_bound_bytes));
+}
+
+}  // namespace
+}  // namespace osmi::convert
