@@ -56,6 +56,6 @@ gtest_discover_tests(osmi_thread_pool_alloc_test TEST_PREFIX "kernels." DISCOVER
 # SIMD kernels (vmath, attention, norms, transformer layers, Sinkhorn) against the scalar
 # references, every ISA this CPU runs forced in turn via set_isa.
 add_executable(osmi_kernels_attn_test vmath_test.cpp sinkhorn_simd_test.cpp norm_simd_test.cpp
-  attention_simd_test.cpp)
+  attention_simd_test.cpp transformer_simd_test.cpp)
 target_link_libraries(osmi_kernels_attn_test PRIVATE osmi_kernels GTest::gtest_main)
 gtest_discover_tests(osmi_kernels_attn_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 60)

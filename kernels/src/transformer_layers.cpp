@@ -1,0 +1,65 @@
+// Packed transformer layers. Scratch: sub [l][e] (the sublayer output with its residual) |
+// shared (mha_packed scratch, then the FFN hidden [l][ff]).
+#include <algorithm>
+
+#include "osmi/kernels/gemm.h"
+#include "osmi/kernels/norm.h"
+#include "osmi/kernels/transformer.h"
+
+namespace osmi::kernels {
+namespace {
+
+// y <- norm(y + linear2(relu(linear1(y)))), residual fused into linear2's epilogue.
+void ffn_block(int l, int e, int ff, float eps, const FfnPackedWeights& f, const LnWeights& n,
+               float* y, float* sub, float* hidden, ThreadPool* pool) {
+  GemmEpilogue e1;
+  e1.bias = f.l1_b;
+  e1.act = Act::ReLU;
+  gemm_packed(l, ff, e, y, e, f.l1_w, hidden, ff, e1, pool);
+  GemmEpilogue e2;
+  e2.bias = f.l2_b;
+  e2.residual = y;
+  e2.ldr = e;
+  gemm_packed(l, e, ff, hidden, ff, f.l2_w, sub, e, e2, pool);
+  layernorm(l, e, sub, nullptr, n.w, n.b, eps, y, pool);
+}
+
+}  // namespace
+
+size_t encoder_layer_packed_scratch_floats(int l, int e, int heads, int ff) {
+  const size_t shared = std::max(mha_packed_scratch_floats({l, l, e, heads}),
+                                 static_cast<size_t>(l) * ff);
+  return static_cast<size_t>(l) * e + shared;
+}
+
+void encoder_layer_packed(int l, int e, int heads, int ff, float eps, const EncoderLayerPacked& w,
+                          const float* x, const float* pos, float* y, float* scratch,
+                          ThreadPool* pool) {
+  float* sub = scratch;
+  float* shared = scratch + static_cast<size_t>(l) * e;
+  mha_packed({l, l, e, heads}, w.sa, x, pos, x, pos, x, sub, shared, pool);
+  layernorm(l, e, sub, nullptr, w.n1.w, w.n1.b, eps, y, pool);
+  ffn_block(l, e, ff, eps, w.ffn, w.n2, y, sub, shared, pool);
+}
+
+size_t decoder_layer_packed_scratch_floats(int lq, int lk, int e, int heads, int ff) {
+  const size_t shared = std::max({mha_packed_scratch_floats({lq, lq, e, heads}),
+                                  mha_packed_scratch_floats({lq, lk, e, heads}),
+                                  static_cast<size_t>(lq) * ff});
+  return static_cast<size_t>(lq) * e + shared;
+}
+
+void decoder_layer_packed(int lq, int lk, int e, int heads, int ff, float eps,
+                          const DecoderLayerPacked& w, const float* tgt, const float* mem,
+                          const float* qpos, const float* mpos, float* y, float* scratch,
+                          ThreadPool* pool) {
+  float* sub = scratch;
+  float* shared = scratch + static_cast<size_t>(lq) * e;
+  mha_packed({lq, lq, e, heads}, w.sa, tgt, qpos, tgt, qpos, tgt, sub, shared, pool);
+  layernorm(lq, e, sub, nullptr, w.n1.w, w.n1.b, eps, y, pool);
+  mha_packed({lq, lk, e, heads}, w.ca, y, qpos, mem, mpos, y, sub, shared, pool);
+  layernorm(lq, e, sub, nullptr, w.n2.w, w.n2.b, eps, y, pool);
+  ffn_block(lq, e, ff, eps, w.ffn, w.n3, y, sub, shared, pool);
+}
+
+}  // namespace osmi::kernels
