@@ -91,6 +91,7 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
   for (const graph::Tensor& t : g.tensors)
     if (t.kind == graph::TensorKind::Weight)
       sum.weights_bytes = format::align_up(sum.weights_bytes, format::kDataAlignment) + t.bytes();
+  sum.weights_bytes = format::align_up(sum.weights_bytes, format::kDataAlignment);  // as written
 
   if (!o.plan_only) {
     SerializedModel model;

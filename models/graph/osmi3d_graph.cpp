@@ -177,12 +177,12 @@ int fusion(Builder& b, const ModelConfig& c, const std::string& g, const Taps& t
   return b.conv_module(convs[3], f, -1, st, c.bn_eps);
 }
 
+// Linear at module `path` (weights "<path>.weight" [n,k], "<path>.bias" [n]); output [m,n].
 int linear(Builder& b, const std::string& path, int x, int64_t m, int64_t k, int64_t n,
-           Stage stage, Shape out_shape = {}, std::string weight_key = "") {
-  if (weight_key.empty()) weight_key = path + ".weight";
-  const int w = b.weight(weight_key, {n, k});
+           Stage stage) {
+  const int w = b.weight(path + ".weight", {n, k});
   const int bias = b.weight(path + ".bias", {n});
-  const int y = b.activation(path, out_shape.empty() ? Shape{m, n} : out_shape);
+  const int y = b.activation(path, {m, n});
   b.op(path, LinearOpts{}, {x}, {y}, {w, bias}, stage);
   return y;
 }
@@ -264,9 +264,9 @@ Status build_osmi3d_graph(const ModelConfig& c, const WeightMap* weights, Graph*
   }
 
   // ---- OTVP ----
-  // input_proj: the 1x1 conv is a Linear on tokens with its weight viewed [d, d_sbae].
-  const int z0 = linear(b, "otvp.input_proj.conv", x, L, c.d_sbae, c.d, Stage::Otvp, {},
-                        "otvp.input_proj.conv.weight");
+  // input_proj: the 1x1 conv is a Linear on tokens with its weight [d, d_sbae, 1, 1] viewed
+  // [d, d_sbae] (same bytes).
+  const int z0 = linear(b, "otvp.input_proj.conv", x, L, c.d_sbae, c.d, Stage::Otvp);
   int z = b.activation("otvp.input_proj.gn", {L, c.d});
   b.op("otvp.input_proj.gn", GroupNormOpts{c.gn_groups, 1e-5f, Layout::Tokens}, {z0}, {z},
        {b.weight("otvp.input_proj.gn.weight", {c.d}), b.weight("otvp.input_proj.gn.bias", {c.d})},
