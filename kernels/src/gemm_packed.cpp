@@ -1,15 +1,28 @@
 // Packed GEMM driver: packing of W into panel-16, cache blocking, threading and dispatch.
 //
-// Blocking (per chunk = a block of rows x a block of columns):
-//   for each K block of kc (<= 256) steps:        // C partials stay in y between K blocks
-//     for each MR-row tile: pack x[rows][K block] -> stack tile [kc][mr]  (L1, <= 12 KiB)
-//       for each NR-column tile in the block:      // W block kc x <= 1024 columns ~ 1 MiB (L2)
-//         micro-kernel (gemm_ukernel.h)
-// The x tile is packed once per K block and reused by every column tile of the block (up to 32),
-// so packing costs ~1/64 of the FMA work. Each output element is accumulated in increasing k by
-// the same kernel whatever the blocking, so the result does not depend on the thread count.
+// Blocking, per chunk (= a block of rows x a block of columns, one pool task):
+//   for each K super-block (several K blocks, packed x <= 1 MiB):
+//     pack x[chunk rows][super-block] -> [K block][row tile][kc][mr]  (scratch: L2)
+//     for each NR-column tile of the chunk:
+//       for each K block of kc = 256 steps:          // W slice kc x 32 = 32 KiB: stays in L1
+//         for each MR-row tile of the chunk:         // x tile streams from L2 (48 B per k step)
+//           micro-kernel (gemm_ukernel.h)            // C partials stay in y between K blocks
+// Without caller scratch the x block lives on the stack (48 KiB), so chunks have <= 48 rows
+// and super-blocks are one K block: same arithmetic, more W re-reads from L3.
+// Why this order (BLIS's, with the roles of the operands swapped): the packed weights put the
+// panels of one K row 16·k floats apart, a power of two for the model's k = 256/2048, so a
+// "W block in L2" scheme would map every panel of a K row to the same L2 set and get ~1/8 of
+// the cache. A W slice of one column tile is contiguous per panel and sits in L1 instead, and
+// each W element is fetched from L3 once per row block, not once per row tile.
+// Each output element is accumulated in increasing k by the same kernel whatever the blocking,
+// so the result does not depend on the thread count or on whether scratch was supplied.
 #include <algorithm>
 #include <cstring>
+
+#if defined(__SSE2__)
+#include <immintrin.h>
+#endif
+#include <cstdlib>
 
 #include "gemm_ukernel.h"
 #include "osmi/kernels/gemm.h"
@@ -21,8 +34,12 @@ namespace {
 using detail::UkArgs;
 using detail::UkTable;
 
-constexpr int kKcMax = 256;
-constexpr int kMaxBlockCols = 1024;  // W block of kc x 1024 floats = 1 MiB: half an L2
+constexpr int kKc = 256;                  // K block: W slice 256 x 32 = 32 KiB in L1
+constexpr int kMaxChunkCols = 2048;       // one chunk per thread needs no more
+constexpr int kStackPackFloats = 12288;   // 48 KiB: x block of the no-scratch entry point
+constexpr int kSuperBlockFloats = 262144; // 1 MiB: packed x super-block with caller scratch
+
+int round_up(int v, int m) { return (v + m - 1) / m * m; }
 
 struct GemmJob {
   const UkTable* t;
@@ -33,67 +50,182 @@ struct GemmJob {
   float* y;
   int ldy;
   const GemmEpilogue* ep;
-  int tile_cols;        // np_max * 16
-  int row_tiles, col_tiles;
-  int row_blocks, col_blocks;
+  GemmPlan plan;
+  float* scratch;           // nullptr: pack into a stack buffer
+  size_t scratch_per_thread;
+  int ks;                   // K super-block (multiple of kKc) packed at once
 };
 
-// dst[kk * mr + i] = src[i * ld + kk]: the micro-kernel broadcasts one element per row per k step.
-void pack_rows(const float* src, int ld, int mr, int kc, float* dst) {
-  for (int i = 0; i < mr; ++i) {
-    const float* s = src + static_cast<size_t>(i) * ld;
-    for (int kk = 0; kk < kc; ++kk) dst[kk * mr + i] = s[kk];
+// K super-block for a chunk of up to `rows` rows: as many K blocks as keep the packed x block
+// within ~1 MiB (half the L2 next to the W slices and C tiles), at least one, at most all of K.
+int super_block_k(int rows, int k, int budget_floats) {
+  const int blocks = std::max(1, budget_floats / (std::max(rows, 1) * kKc));
+  return std::max(kKc, std::min(blocks * kKc, round_up(std::max(k, 1), kKc)));
+}
+
+// Transposes one tile: d[kk * mr + i] = x[i * ld + kk] for i < mr, kk < kc. On x86-64 whole
+// 4x4 blocks go through SSE registers (baseline ISA, ~4x faster than element copies, which
+// matters when a chunk has few column tiles to amortise the packing over).
+void pack_tile(const float* x, size_t ld, int mr, int kc, float* d) {
+  int i0 = 0;
+#if defined(__SSE2__)
+  for (; i0 + 4 <= mr; i0 += 4) {
+    const float* r0 = x + i0 * ld;
+    const float* r1 = r0 + ld;
+    const float* r2 = r1 + ld;
+    const float* r3 = r2 + ld;
+    int kk = 0;
+    for (; kk + 4 <= kc; kk += 4) {
+      __m128 a = _mm_loadu_ps(r0 + kk), b = _mm_loadu_ps(r1 + kk), c = _mm_loadu_ps(r2 + kk),
+             e = _mm_loadu_ps(r3 + kk);
+      _MM_TRANSPOSE4_PS(a, b, c, e);
+      _mm_storeu_ps(d + (kk + 0) * mr + i0, a);
+      _mm_storeu_ps(d + (kk + 1) * mr + i0, b);
+      _mm_storeu_ps(d + (kk + 2) * mr + i0, c);
+      _mm_storeu_ps(d + (kk + 3) * mr + i0, e);
+    }
+    for (; kk < kc; ++kk) {
+      d[kk * mr + i0 + 0] = r0[kk];
+      d[kk * mr + i0 + 1] = r1[kk];
+      d[kk * mr + i0 + 2] = r2[kk];
+      d[kk * mr + i0 + 3] = r3[kk];
+    }
+  }
+#endif
+  for (int i = i0; i < mr; ++i) {
+    const float* s = x + i * ld;
+    for (int kk = 0; kk < kc; ++kk) d[kk * mr + i] = s[kk];
   }
 }
 
-void gemm_chunk(const GemmJob& j, int chunk) {
+// dst[(t * kc + kk) * mr_max + i] = x[(t * mr_max + i) * ld + kk]: per row tile t, the
+// micro-kernel broadcasts one element of each row per k step. A last partial tile uses its own
+// row count as stride, as the kernel for that row count expects.
+void pack_rows(const float* x, int ld, int rows, int mr_max, int kc, float* dst) {
+  for (int t0 = 0; t0 < rows; t0 += mr_max)
+    pack_tile(x + static_cast<size_t>(t0) * ld, static_cast<size_t>(ld), std::min(mr_max, rows - t0),
+              kc, dst + static_cast<size_t>(t0) * kc);
+}
+
+void gemm_chunk(const GemmJob& j, int chunk, int thread, float* pack) {
   const UkTable& t = *j.t;
-  const int rb = chunk / j.col_blocks, cb = chunk % j.col_blocks;
-  const int r_begin = static_cast<int>(int64_t(j.row_tiles) * rb / j.row_blocks) * t.mr_max;
-  const int r_end = std::min(j.m, static_cast<int>(int64_t(j.row_tiles) * (rb + 1) / j.row_blocks) * t.mr_max);
-  const int c_tile_begin = static_cast<int>(int64_t(j.col_tiles) * cb / j.col_blocks);
-  const int c_tile_end = static_cast<int>(int64_t(j.col_tiles) * (cb + 1) / j.col_blocks);
+  const GemmPlan& pl = j.plan;
+  const int rb = chunk / pl.col_blocks, cb = chunk % pl.col_blocks;
+  const int r_begin = static_cast<int>(int64_t(pl.row_tiles) * rb / pl.row_blocks) * t.mr_max;
+  const int r_end =
+      std::min(j.m, static_cast<int>(int64_t(pl.row_tiles) * (rb + 1) / pl.row_blocks) * t.mr_max);
+  const int c_tile_begin = static_cast<int>(int64_t(pl.col_tiles) * cb / pl.col_blocks);
+  const int c_tile_end = static_cast<int>(int64_t(pl.col_tiles) * (cb + 1) / pl.col_blocks);
   const int panels = (j.n + kGemmNr - 1) / kGemmNr;
   const size_t panel_floats = static_cast<size_t>(kGemmNr) * j.k;
   const GemmEpilogue& ep = *j.ep;
+  if (j.scratch) pack = j.scratch + j.scratch_per_thread * thread;
+  const int rows = r_end - r_begin;
+  if (rows <= 0) return;
+  // One row is already laid out as the kernel wants ([kc][1]); skip the copy (GEMV).
+  const bool direct = rows == 1;
+  const size_t sub_block = static_cast<size_t>(rows) * kKc;  // floats per packed K block
 
-  alignas(64) float atile[kKcMax * detail::kMaxMr];
-  for (int kk0 = 0;; kk0 += t.kc) {
-    const int kc = std::min(t.kc, j.k - kk0);
-    const bool first = kk0 == 0, last = kk0 + t.kc >= j.k;
-    for (int r0 = r_begin; r0 < r_end; r0 += t.mr_max) {
-      const int mr = std::min(t.mr_max, r_end - r0);
-      const float* xs = j.x + static_cast<size_t>(r0) * j.ldx + kk0;
-      const float* a = xs;  // one row: x itself is already [kc][1]
-      if (mr > 1) {
-        pack_rows(xs, j.ldx, mr, kc, atile);
-        a = atile;
-      }
-      for (int ct = c_tile_begin; ct < c_tile_end; ++ct) {
-        const int col0 = ct * j.tile_cols, p0 = col0 / kGemmNr;
-        const int np = std::min(t.np_max, panels - p0);
-        UkArgs g;
-        g.kc = kc;
-        g.a = a;
-        g.a_stride = static_cast<size_t>(mr);
+  // K super-blocks of j.ks (a multiple of kKc): x[rows][super-block] is packed once, then each
+  // column tile runs all its K blocks back to back, so its C tile stays in L1/L2 between them
+  // instead of being swept from L3 once per K block.
+  for (int ks0 = 0;; ks0 += j.ks) {
+    const int ksz = std::min(j.ks, j.k - ks0);
+    if (!direct)
+      for (int kb = 0; kb * kKc < ksz || kb == 0; ++kb)
+        pack_rows(j.x + static_cast<size_t>(r_begin) * j.ldx + ks0 + kb * kKc, j.ldx, rows,
+                  t.mr_max, std::min(kKc, ksz - kb * kKc), pack + kb * sub_block);
+    for (int ct = c_tile_begin; ct < c_tile_end; ++ct) {
+      const int col0 = ct * pl.tile_cols, p0 = col0 / kGemmNr;
+      const int np = std::min(t.np_max, panels - p0);
+      const detail::UkFn* fns = t.fn[np - 1];
+      UkArgs g;
+      g.b_panel = panel_floats;
+      g.ldc = static_cast<size_t>(j.ldy);
+      g.ncols = std::min(np * kGemmNr, j.n - col0);
+      g.bias = ep.bias ? ep.bias + col0 : nullptr;
+      g.bias_per_row = false;
+      g.ldr = static_cast<size_t>(ep.ldr);
+      g.act = ep.act;
+      g.slope = ep.slope;
+      for (int kb = 0; kb * kKc < ksz || kb == 0; ++kb) {
+        const int kk0 = ks0 + kb * kKc;
+        g.kc = std::min(kKc, j.k - kk0);
         g.b = j.w + p0 * panel_floats + static_cast<size_t>(kk0) * kGemmNr;
-        g.b_panel = panel_floats;
-        g.c = j.y + static_cast<size_t>(r0) * j.ldy + col0;
-        g.ldc = static_cast<size_t>(j.ldy);
-        g.ncols = std::min(np * kGemmNr, j.n - col0);
-        g.load_c = !first;
-        g.epilogue = last;
-        g.bias = ep.bias ? ep.bias + col0 : nullptr;
-        g.bias_per_row = false;
-        g.res = ep.residual ? ep.residual + static_cast<size_t>(r0) * ep.ldr + col0 : nullptr;
-        g.ldr = static_cast<size_t>(ep.ldr);
-        g.act = ep.act;
-        g.slope = ep.slope;
-        t.fn[np - 1][mr](g);
+        g.load_c = kk0 != 0;
+        g.epilogue = kk0 + kKc >= j.k;
+        for (int r0 = r_begin; r0 < r_end; r0 += t.mr_max) {
+          const int mr = std::min(t.mr_max, r_end - r0);
+          g.a = direct ? j.x + static_cast<size_t>(r0) * j.ldx + kk0
+                       : pack + kb * sub_block + static_cast<size_t>(r0 - r_begin) * g.kc;
+          g.a_stride = static_cast<size_t>(mr);
+          g.c = j.y + static_cast<size_t>(r0) * j.ldy + col0;
+          g.res = ep.residual ? ep.residual + static_cast<size_t>(r0) * ep.ldr + col0 : nullptr;
+          fns[mr](g);
+        }
       }
     }
-    if (last) break;
+    if (ks0 + j.ks >= j.k) break;
   }
+}
+
+GemmPlan make_plan(const UkTable& t, int m, int n, int k, int threads, int max_rows_per_block) {
+  GemmPlan p;
+  p.tile_cols = t.np_max * kGemmNr;
+  p.row_tiles = std::max(1, (m + t.mr_max - 1) / t.mr_max);
+  p.col_tiles = std::max(1, (n + p.tile_cols - 1) / p.tile_cols);
+  const int max_tiles_per_block = std::max(1, max_rows_per_block / t.mr_max);
+  p.row_blocks = (p.row_tiles + max_tiles_per_block - 1) / max_tiles_per_block;
+  p.col_blocks = (p.col_tiles * p.tile_cols + kMaxChunkCols - 1) / kMaxChunkCols;
+  // Below ~32k MACs a fork/join costs more than the work it would split.
+  if (threads > 1 && int64_t(m) * n * std::max(k, 1) >= (int64_t(1) << 15)) {
+    const int want = 2 * threads;  // two chunks per thread absorb a slow or preempted core
+    if (p.row_blocks * p.col_blocks < want)
+      p.col_blocks = std::min(p.col_tiles, (want + p.row_blocks - 1) / p.row_blocks);
+    if (p.row_blocks * p.col_blocks < want)
+      p.row_blocks = std::min(p.row_tiles, (want + p.col_blocks - 1) / p.col_blocks);
+  }
+  (void)k;
+  return p;
+}
+
+// Row-block limit and K super-block, identical for planning, scratch sizing and running.
+struct Blocking {
+  int max_rows;       // rows per chunk
+  int ks;             // K super-block
+};
+Blocking blocking(const UkTable& t, int m, int k, bool with_scratch) {
+  const int kc = std::min(kKc, std::max(k, 1));
+  if (!with_scratch)
+    return {std::max(t.mr_max, kStackPackFloats / kc / t.mr_max * t.mr_max), kKc};
+  const int rows = round_up(std::max(m, 1), detail::kMaxMr);
+  return {rows, super_block_k(rows, k, kSuperBlockFloats)};
+}
+
+void run_gemm(int m, int n, int k, const float* x, int ldx, const float* packed_w, float* y,
+              int ldy, const GemmEpilogue& ep, ThreadPool* pool, float* scratch) {
+  if (m <= 0 || n <= 0) return;
+  const UkTable& t = detail::ukernels_for(active_isa());
+  const int threads = pool ? pool->threads() : 1;
+  const Blocking bl = blocking(t, m, k, scratch != nullptr);
+  GemmJob j{&t, m, n, k, x, ldx, packed_w, y, ldy, &ep,
+            make_plan(t, m, n, k, threads, bl.max_rows), scratch,
+            static_cast<size_t>(bl.max_rows) * bl.ks, bl.ks};
+  const int chunks = j.plan.row_blocks * j.plan.col_blocks;
+  auto body = [](void* c, int chunk, int thread) {
+    const GemmJob& job = *static_cast<const GemmJob*>(c);
+    if (job.scratch) {
+      gemm_chunk(job, chunk, thread, nullptr);
+    } else {
+      alignas(64) float pack[kStackPackFloats];
+      gemm_chunk(job, chunk, thread, pack);
+    }
+  };
+  if (!pool || chunks == 1) {
+    for (int c = 0; c < chunks; ++c) body(&j, c, 0);
+    return;
+  }
+  pool->run_indexed(chunks, body, &j);
 }
 
 }  // namespace
@@ -109,43 +241,30 @@ void pack_weight_nk(int n, int k, const float* w, float* packed) {
     for (int kk = 0; kk < k; ++kk)
       for (int j = 0; j < kGemmNr; ++j) {
         const int row = p * kGemmNr + j;
-        dst[static_cast<size_t>(kk) * kGemmNr + j] = row < n ? w[static_cast<size_t>(row) * k + kk] : 0.0f;
+        dst[static_cast<size_t>(kk) * kGemmNr + j] =
+            row < n ? w[static_cast<size_t>(row) * k + kk] : 0.0f;
       }
   }
 }
 
-GemmPlan plan_gemm(int m, int n, int k, int threads) {
+size_t gemm_packed_scratch_floats(int m, int k, int threads) {
+  const int rows = round_up(std::max(m, 1), detail::kMaxMr);
+  return static_cast<size_t>(std::max(threads, 1)) * rows * super_block_k(rows, k, kSuperBlockFloats);
+}
+
+GemmPlan plan_gemm(int m, int n, int k, int threads, bool with_scratch) {
   const UkTable& t = detail::ukernels_for(active_isa());
-  GemmPlan p;
-  p.tile_cols = t.np_max * kGemmNr;
-  p.row_tiles = std::max(1, (m + t.mr_max - 1) / t.mr_max);
-  p.col_tiles = std::max(1, (n + p.tile_cols - 1) / p.tile_cols);
-  p.col_blocks = (p.col_tiles * p.tile_cols + kMaxBlockCols - 1) / kMaxBlockCols;
-  p.row_blocks = 1;
-  // Below ~32k MACs a fork/join costs more than the work it would split.
-  if (threads > 1 && int64_t(m) * n * k >= (int64_t(1) << 15)) {
-    const int want = 2 * threads;  // two chunks per thread absorb a slow or preempted core
-    if (p.col_blocks < want) p.row_blocks = std::min(p.row_tiles, (want + p.col_blocks - 1) / p.col_blocks);
-    if (p.col_blocks * p.row_blocks < want)
-      p.col_blocks = std::min(p.col_tiles, (want + p.row_blocks - 1) / p.row_blocks);
-  }
-  return p;
+  return make_plan(t, m, n, k, threads, blocking(t, m, k, with_scratch).max_rows);
 }
 
 void gemm_packed(int m, int n, int k, const float* x, int ldx, const float* packed_w, float* y,
                  int ldy, const GemmEpilogue& ep, ThreadPool* pool) {
-  if (m <= 0 || n <= 0) return;
-  const UkTable& t = detail::ukernels_for(active_isa());
-  static_assert(kKcMax >= 256, "the ISA tables use kc <= 256");
-  const GemmPlan plan = plan_gemm(m, n, k, pool ? pool->threads() : 1);
-  GemmJob j{&t, m, n, k, x, ldx, packed_w, y, ldy, &ep, plan.tile_cols,
-            plan.row_tiles, plan.col_tiles, plan.row_blocks, plan.col_blocks};
-  const int chunks = plan.row_blocks * plan.col_blocks;
-  if (!pool || chunks == 1) {
-    for (int c = 0; c < chunks; ++c) gemm_chunk(j, c);
-    return;
-  }
-  pool->parallel_for(chunks, [&j](int c) { gemm_chunk(j, c); });
+  run_gemm(m, n, k, x, ldx, packed_w, y, ldy, ep, pool, nullptr);
+}
+
+void gemm_packed(int m, int n, int k, const float* x, int ldx, const float* packed_w, float* y,
+                 int ldy, const GemmEpilogue& ep, ThreadPool* pool, float* scratch) {
+  run_gemm(m, n, k, x, ldx, packed_w, y, ldy, ep, pool, scratch);
 }
 
 }  // namespace osmi::kernels

@@ -6,7 +6,7 @@
 // the factor 2 covering the scalar path's separate multiply and add roundings. Activations are
 // 1-Lipschitz (sigmoid 1/4) so they do not widen it.
 // Also: packing layout, padded strides (canaries past n must survive), every epilogue, and
-// bit-identical results for 1, 2 and 3 threads.
+// bit-identical results for 1, 2 and 3 threads, with and without caller scratch.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -53,7 +53,7 @@ struct Case {
 constexpr float kCanary = -7777.5f;
 
 // Runs one case with padded strides and checks every element against the bound above.
-void check_case(const Case& c, k::ThreadPool* pool) {
+void check_case(const Case& c, k::ThreadPool* pool, bool with_scratch) {
   const int ldx = c.k + 3, ldy = c.n + 5, ldr = c.n + 2;
   auto x = rnd(static_cast<size_t>(c.m) * ldx + 1, 1 + c.m);
   auto w = rnd(static_cast<size_t>(c.n) * c.k + 1, 2 + c.n);
@@ -68,7 +68,15 @@ void check_case(const Case& c, k::ThreadPool* pool) {
   ep.ldr = ldr;
   ep.act = c.act;
   ep.slope = 0.1f;
-  k::gemm_packed(c.m, c.n, c.k, x.data(), ldx, packed.data(), y.data(), ldy, ep, pool);
+  const int threads = pool ? pool->threads() : 1;
+  const size_t scratch_n = k::gemm_packed_scratch_floats(c.m, c.k, threads);
+  std::vector<float> scratch(scratch_n + 64, kCanary);
+  if (with_scratch)
+    k::gemm_packed(c.m, c.n, c.k, x.data(), ldx, packed.data(), y.data(), ldy, ep, pool, scratch.data());
+  else
+    k::gemm_packed(c.m, c.n, c.k, x.data(), ldx, packed.data(), y.data(), ldy, ep, pool);
+  for (size_t i = scratch_n; i < scratch.size(); ++i)
+    ASSERT_EQ(scratch[i], kCanary) << "wrote past the scratch size";
 
   // Reference on dense copies.
   std::vector<float> xd(static_cast<size_t>(c.m) * c.k), rd(static_cast<size_t>(c.m) * c.n);
@@ -126,7 +134,10 @@ TEST(GemmPacked, EveryIsaMatchesReferenceOnEdgeShapes) {
   };
   for (k::Isa isa : runnable_isas()) {
     IsaGuard guard(isa);
-    for (const Case& c : cases) check_case(c, nullptr);
+    for (const Case& c : cases) {
+      check_case(c, nullptr, false);
+      check_case(c, nullptr, true);
+    }
   }
 }
 
@@ -137,7 +148,10 @@ TEST(GemmPacked, EveryIsaMatchesReferenceThreaded) {
                         {1, 2048, 64, k::Act::ReLU, true, true}};
   for (k::Isa isa : runnable_isas()) {
     IsaGuard guard(isa);
-    for (const Case& c : cases) check_case(c, &pool);
+    for (const Case& c : cases) {
+      check_case(c, &pool, false);
+      check_case(c, &pool, true);
+    }
   }
 }
 
@@ -155,14 +169,20 @@ TEST(GemmPacked, ResultIsBitIdenticalForAnyThreadCount) {
     k::gemm_packed(m, n, kk, x.data(), kk, packed.data(), y0.data(), n, ep, nullptr);
     for (int threads : {1, 2, 3}) {
       k::ThreadPool pool({threads, 20});
-      const k::GemmPlan plan = k::plan_gemm(m, n, kk, threads);
-      if (threads > 1) {
-        EXPECT_GT(plan.row_blocks * plan.col_blocks, 1);
+      for (bool with_scratch : {false, true}) {
+        const k::GemmPlan plan = k::plan_gemm(m, n, kk, threads, with_scratch);
+        if (threads > 1) {
+          EXPECT_GT(plan.row_blocks * plan.col_blocks, 1);
+        }
+        std::vector<float> y(size_t(m) * n, 0.0f);
+        std::vector<float> scratch(k::gemm_packed_scratch_floats(m, kk, threads));
+        if (with_scratch)
+          k::gemm_packed(m, n, kk, x.data(), kk, packed.data(), y.data(), n, ep, &pool, scratch.data());
+        else
+          k::gemm_packed(m, n, kk, x.data(), kk, packed.data(), y.data(), n, ep, &pool);
+        EXPECT_EQ(std::memcmp(y.data(), y0.data(), y.size() * sizeof(float)), 0)
+            << k::isa_name(isa) << " threads " << threads << " scratch " << with_scratch;
       }
-      std::vector<float> y(size_t(m) * n, 0.0f);
-      k::gemm_packed(m, n, kk, x.data(), kk, packed.data(), y.data(), n, ep, &pool);
-      EXPECT_EQ(std::memcmp(y.data(), y0.data(), y.size() * sizeof(float)), 0)
-          << k::isa_name(isa) << " threads " << threads;
     }
   }
 }

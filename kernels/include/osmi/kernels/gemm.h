@@ -33,6 +33,14 @@ struct GemmEpilogue {
 void gemm_packed(int m, int n, int k, const float* x, int ldx, const float* packed_w, float* y,
                  int ldy, const GemmEpilogue& ep, ThreadPool* pool);
 
+// Same, with caller scratch of gemm_packed_scratch_floats(m, k, threads) floats (threads = the
+// pool's thread count, 1 without a pool). The activations are then packed once per row block
+// instead of per 48-KiB stack block, so weights are re-read from L3 fewer times: use this from
+// an executor (one scratch per Session). The result is bit-identical to the overload above.
+size_t gemm_packed_scratch_floats(int m, int k, int threads);
+void gemm_packed(int m, int n, int k, const float* x, int ldx, const float* packed_w, float* y,
+                 int ldy, const GemmEpilogue& ep, ThreadPool* pool, float* scratch);
+
 // How gemm_packed splits a problem for the active ISA (exposed for tests and benchmarks): tiles
 // of mr_max rows x tile_cols columns, grouped into row_blocks x col_blocks chunks for the pool.
 // The per-element result never depends on it (each element is one in-order FMA chain over k).
@@ -41,6 +49,6 @@ struct GemmPlan {
   int row_tiles = 1, col_tiles = 1;
   int row_blocks = 1, col_blocks = 1;
 };
-GemmPlan plan_gemm(int m, int n, int k, int threads);
+GemmPlan plan_gemm(int m, int n, int k, int threads, bool with_scratch);
 
 }  // namespace osmi::kernels
