@@ -7,10 +7,20 @@
 // reference's order, so only exp/log rounding differs from sinkhorn_log_ref. Padding lanes hold
 // M~ = 0 and weights 1, stay finite, and are never read as a broadcast operand.
 // Batch: lane p = problem p of a group, layout [element][lane]; same per-lane arithmetic.
+//
+// Gibbs-kernel form of the updates (float64 only). With K = exp(M~) precomputed,
+//   LSE_i(M~_ij + f_i) = s + log(sum_i K_ij exp(f_i - s)),  s = max_i f_i,
+// so an update costs n exps, an n1 x n2 multiply-add and n logs instead of n1 x n2 exps. It is
+// safe when every K_ij is a normal double: for min M~ >= -600 each sum has a term >= e^-600
+// (the row attaining s), so nothing underflows and every term keeps its relative precision (it
+// is in fact more accurate than exp(M~ + f - zmax), whose argument is rounded at magnitude
+// |M~| ~ 141). Otherwise (large C/reg) and in float32 (e^-141 is below FLT_MIN: the reason spec
+// §11 forbids the plain kernel in float32) the per-element log-domain form runs.
 #pragma once
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <type_traits>
 
 #include "osmi/kernels/reference.h"
 #include "vexp_simd.h"
@@ -26,13 +36,13 @@ inline int round_up(int n, int m) { return (n + m - 1) / m * m; }
 template <typename S>
 size_t sinkhorn_single_scratch(int n1, int n2) {
   const size_t p1 = sink_pad(n1), p2 = sink_pad(n2);
-  // M [n1][p2] | MT [n2][p1] | f, loga [p1] | g, logb, col [p2]
-  return static_cast<size_t>(n1) * p2 + static_cast<size_t>(n2) * p1 + 2 * p1 + 3 * p2;
+  // M, K [n1][p2] | MT, KT [n2][p1] | f, loga, u [p1] | g, logb, col, v [p2]
+  return 2 * (static_cast<size_t>(n1) * p2 + static_cast<size_t>(n2) * p1) + 3 * p1 + 4 * p2;
 }
 
 inline size_t sinkhorn_batch_scratch(int n1, int n2) {
-  // M [n1*n2] | f, loga, f_final [n1] | g, logb, b, g_final [n2], each x kSinkLanes
-  return (static_cast<size_t>(n1) * n2 + 3 * static_cast<size_t>(n1) + 4 * static_cast<size_t>(n2)) *
+  // M, K [n1*n2] | f, loga, f_final, u [n1] | g, logb, b, g_final, v [n2], each x kSinkLanes
+  return (2 * static_cast<size_t>(n1) * n2 + 4 * static_cast<size_t>(n1) + 5 * static_cast<size_t>(n2)) *
          kSinkLanes;
 }
 
@@ -59,6 +69,35 @@ inline void lse_update(int count, int lanes, const typename T::S* src, int ld,
       sum = T::add(sum, vexp<T>(T::sub(z, zmax)));
     }
     T::store(out + c, T::sub(T::load(logw + c), T::add(vlog<T>(sum), zmax)));
+  }
+}
+
+// Gibbs-kernel form: out[c] = logw[c] - (log(sum_k kmat[k][c] exp(h[k] - s)) + s), s = max h
+// (over the count real entries; a non-finite max becomes 0 as in finite_or_zero). u: scratch
+// of round_up(count, N).
+template <typename T>
+inline void kernel_update(int count, int lanes, const typename T::S* kmat, int ld,
+                          const typename T::S* h, const typename T::S* logw, typename T::S* u,
+                          typename T::S* out) {
+  using S = typename T::S;
+  using V = typename T::V;
+  S smax = -std::numeric_limits<S>::infinity();
+  for (int k = 0; k < count; ++k) smax = std::max(smax, h[k]);
+  if (!std::isfinite(smax)) smax = 0;
+  const V sv = T::set1(smax);
+  int k = 0;
+  for (; k + T::N <= count; k += T::N) T::store(u + k, vexp<T>(T::sub(T::load(h + k), sv)));
+  using T1 = std::conditional_t<sizeof(S) == 4, F32x1, F64x1>;
+  for (; k < count; ++k) u[k] = vexp<T1>(h[k] - smax);
+  for (int c = 0; c < lanes; c += T::N) {
+    V a0 = T::zero(), a1 = T::zero();  // two chains: the FMA latency, not the port, binds here
+    int j = 0;
+    for (; j + 1 < count; j += 2) {
+      a0 = T::fma(T::load(kmat + static_cast<size_t>(j) * ld + c), T::set1(u[j]), a0);
+      a1 = T::fma(T::load(kmat + static_cast<size_t>(j + 1) * ld + c), T::set1(u[j + 1]), a1);
+    }
+    if (j < count) a0 = T::fma(T::load(kmat + static_cast<size_t>(j) * ld + c), T::set1(u[j]), a0);
+    T::store(out + c, T::sub(T::load(logw + c), T::add(vlog<T>(T::add(a0, a1)), sv)));
   }
 }
 
@@ -91,13 +130,17 @@ SinkhornResult sinkhorn_single(int n1, int n2, const typename T::S* a, const typ
   const int p1 = sink_pad(n1), p2 = sink_pad(n2);
   const int l1 = round_up(n1, T::N), l2 = round_up(n2, T::N);
   S* m = scratch;
-  S* mt = m + static_cast<size_t>(n1) * p2;
-  S* f = mt + static_cast<size_t>(n2) * p1;
+  S* km = m + static_cast<size_t>(n1) * p2;
+  S* mt = km + static_cast<size_t>(n1) * p2;
+  S* kt = mt + static_cast<size_t>(n2) * p1;
+  S* f = kt + static_cast<size_t>(n2) * p1;
   S* loga = f + p1;
-  S* g = loga + p1;
+  S* u = loga + p1;
+  S* g = u + p1;
   S* logb = g + p2;
   S* col = logb + p2;
-  std::fill(m, col + p2, S(0));
+  S* vv = col + p2;
+  std::fill(m, vv + p2, S(0));
   for (int i = 0; i < n1; ++i)
     for (int j = 0; j < n2; ++j) {
       const S v = -cost[static_cast<size_t>(i) * n2 + j] / reg;  // POT's Mr = -M / reg
@@ -106,12 +149,28 @@ SinkhornResult sinkhorn_single(int n1, int n2, const typename T::S* a, const typ
     }
   for (int i = 0; i < n1; ++i) loga[i] = std::log(a[i]);
   for (int j = 0; j < n2; ++j) logb[j] = std::log(b[j]);
+  S mmin = 0;
+  for (int i = 0; i < n1; ++i)
+    for (int j = 0; j < n2; ++j) mmin = std::min(mmin, m[static_cast<size_t>(i) * p2 + j]);
+  const bool gibbs = sizeof(S) == 8 && mmin >= S(-600);  // see the header comment
+  if (gibbs) {
+    for (int i = 0; i < n1; ++i)
+      for (int c = 0; c < l2; c += T::N)
+        T::store(km + static_cast<size_t>(i) * p2 + c, vexp<T>(T::load(m + static_cast<size_t>(i) * p2 + c)));
+    for (int i = 0; i < n1; ++i)
+      for (int j = 0; j < n2; ++j) kt[static_cast<size_t>(j) * p1 + i] = km[static_cast<size_t>(i) * p2 + j];
+  }
 
   SinkhornResult result{0.0, max_iter, kNaN};
   bool checked = false;
   for (int it = 0; it < max_iter; ++it) {
-    lse_update<T>(n1, l2, m, p2, f, logb, g);   // g_j = log b_j - LSE_i(M~_ij + f_i)
-    lse_update<T>(n2, l1, mt, p1, g, loga, f);  // f_i = log a_i - LSE_j(M~_ij + g_j)
+    if (gibbs) {
+      kernel_update<T>(n1, l2, km, p2, f, logb, u, g);
+      kernel_update<T>(n2, l1, kt, p1, g, loga, vv, f);
+    } else {
+      lse_update<T>(n1, l2, m, p2, f, logb, g);   // g_j = log b_j - LSE_i(M~_ij + f_i)
+      lse_update<T>(n2, l1, mt, p1, g, loga, f);  // f_i = log a_i - LSE_j(M~_ij + g_j)
+    }
     if (it % 10 == 0) {
       result.marginal_error = single_marginal<T>(n1, n2, l2, m, p2, f, g, b, col);
       checked = true;
@@ -149,13 +208,16 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
   }
   const size_t nn = static_cast<size_t>(n1) * n2;
   double* m = scratch;
-  double* f = m + nn * W;
+  double* km = m + nn * W;
+  double* f = km + nn * W;
   double* loga = f + n1 * W;
   double* ff = loga + n1 * W;
-  double* g = ff + n1 * W;
+  double* u = ff + n1 * W;
+  double* g = u + n1 * W;
   double* logb = g + n2 * W;
   double* bl = logb + n2 * W;
   double* gf = bl + n2 * W;
+  double* vv = gf + n2 * W;
   auto mat = [&](int i, int j) { return T::load(m + (static_cast<size_t>(i) * n2 + j) * W); };
 
   for (int p0 = 0; p0 < count; p0 += W) {
@@ -172,6 +234,20 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
     }
     std::fill(f, f + n1 * W, 0.0);
     std::fill(g, g + n2 * W, 0.0);
+    double mmin = 0.0;
+    for (size_t e = 0; e < nn * W; ++e) mmin = std::min(mmin, m[e]);
+    const bool gibbs = mmin >= -600.0;  // every lane's kernel is normal: see the header comment
+    if (gibbs)
+      for (size_t e = 0; e < nn; ++e) T::store(km + e * W, vexp<T>(T::load(m + e * W)));
+    auto kmat = [&](int i, int j) { return T::load(km + (static_cast<size_t>(i) * n2 + j) * W); };
+    // Per-lane shift (max over the potentials, non-finite -> 0) and w_k = exp(h_k - shift).
+    auto shifted_exp = [&](int count, const double* h, double* w) {
+      V sh = T::set1(-INFINITY);
+      for (int q = 0; q < count; ++q) sh = T::max(sh, T::load(h + q * W));
+      sh = finite_or_zero<T>(sh);
+      for (int q = 0; q < count; ++q) T::store(w + q * W, vexp<T>(T::sub(T::load(h + q * W), sh)));
+      return sh;
+    };
     bool done[kSinkLanes] = {};
     int iters[kSinkLanes];
     double err[kSinkLanes];
@@ -192,6 +268,20 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
     };
 
     for (int it = 0; it < max_iter && remaining > 0; ++it) {
+      if (gibbs) {
+        const V sf = shifted_exp(n1, f, u);
+        for (int j = 0; j < n2; ++j) {
+          V acc = T::zero();
+          for (int i = 0; i < n1; ++i) acc = T::fma(kmat(i, j), T::load(u + i * W), acc);
+          T::store(g + j * W, T::sub(T::load(logb + j * W), T::add(vlog<T>(acc), sf)));
+        }
+        const V sg = shifted_exp(n2, g, vv);
+        for (int i = 0; i < n1; ++i) {
+          V acc = T::zero();
+          for (int j = 0; j < n2; ++j) acc = T::fma(kmat(i, j), T::load(vv + j * W), acc);
+          T::store(f + i * W, T::sub(T::load(loga + i * W), T::add(vlog<T>(acc), sg)));
+        }
+      } else {
       for (int j = 0; j < n2; ++j) {
         V zmax = T::set1(-INFINITY);
         for (int i = 0; i < n1; ++i) zmax = T::max(zmax, T::add(mat(i, j), T::load(f + i * W)));
@@ -210,6 +300,7 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
           sum = T::add(sum, vexp<T>(T::sub(T::add(mat(i, j), T::load(g + j * W)), zmax)));
         T::store(f + i * W, T::sub(T::load(loga + i * W), T::add(vlog<T>(sum), zmax)));
       }
+      }  // per-element form
       if (it % 10 == 0) {
         double sq[kSinkLanes];
         marginal_sq(sq);

@@ -87,7 +87,8 @@ TEST_P(SinkhornSimd, F64MatchesReferenceOnRandomTenByTen) {
 TEST_P(SinkhornSimd, F64MatchesReferenceOnOtherShapesAndEarlyStops) {
   const int shapes[][2] = {{1, 7}, {7, 1}, {3, 17}, {17, 3}, {33, 20}, {10, 5}, {16, 16}, {2, 2}};
   for (const auto& sh : shapes)
-    for (double reg : {0.01, 0.1, 1.0}) {
+    // reg 0.002: min M~ < -600, so the per-element log-domain form runs instead of the Gibbs one.
+    for (double reg : {0.002, 0.01, 0.1, 1.0}) {
       const Problem p = random_problem(sh[0], sh[1], 100 + sh[0] * 7 + sh[1], 1);
       SCOPED_TRACE(testing::Message() << sh[0] << "x" << sh[1] << " reg " << reg);
       expect_match(ref(p, reg), simd(p, reg));
@@ -133,7 +134,7 @@ TEST_P(SinkhornSimd, BatchMatchesReferencePerProblem) {
   // 13 problems: one full group of 8 and a partial one on AVX-512 (3 x 4 + 1 on AVX2). Every
   // third problem has coincident points and reg 0.05 lets some stop before max_iter, so lanes of
   // one group stop at different checks.
-  for (double reg : {0.01, 0.05}) {
+  for (double reg : {0.002, 0.01, 0.05}) {
     const int count = 13, n1 = 10, n2 = 10;
     std::vector<double> a, b, c;
     std::vector<Problem> ps;

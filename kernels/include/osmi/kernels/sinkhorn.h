@@ -4,7 +4,10 @@
 // active ISA (dispatch.h) and vmath's exp/log (<= 1.5 / 2.5 ulp).
 //
 // Differences from the reference are rounding only: M~ = -C/reg is formed once with the same
-// double division; exp/log are vmath's instead of libm's and sums run in lane order. Measured
+// double division; exp/log are vmath's instead of libm's; in float64, when min M~ >= -600 (the
+// PML case: C <= sqrt(2), reg 0.01 gives -141), each log-sum-exp is evaluated in the factorised
+// form s + log(sum_i exp(M~_ij) exp(f_i - s)) with s = max f and exp(M~) precomputed, which needs
+// n instead of n1 x n2 exps per update and underflows nothing (sinkhorn_impl.h). Measured
 // against sinkhorn_log_ref on random 10x10 point sets at reg = 0.01 (sinkhorn_simd_test):
 // |dL| / L <= 1e-12 and the same iteration count. No allocation; scratch from the caller.
 #pragma once
