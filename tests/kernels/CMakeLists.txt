@@ -44,7 +44,8 @@ target_link_libraries(osmi_kernels_contract_test PRIVATE osmi_kernels GTest::gte
 gtest_discover_tests(osmi_kernels_contract_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
 
 # Optimised kernels (GEMM, convolution, thread pool) against the scalar references, every ISA.
-add_executable(osmi_kernels_simd_test thread_pool_test.cpp gemm_packed_test.cpp)
+add_executable(osmi_kernels_simd_test thread_pool_test.cpp gemm_packed_test.cpp
+  conv2d_packed_test.cpp)
 target_link_libraries(osmi_kernels_simd_test PRIVATE osmi_kernels GTest::gtest_main)
 gtest_discover_tests(osmi_kernels_simd_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
 

@@ -29,6 +29,9 @@ inline constexpr uint32_t kPackingRowMajor = 0;   // PyTorch layout as in the st
 // kernels/gemm.h panels of 16 output rows x K (zero-padded); shape stays the logical [N,K] (or
 // [Cout,Cin,k,k]), size is ceil(N/16)*16*K floats.
 inline constexpr uint32_t kPackingGemmPanel16 = 1;
+// kernels/conv.h: a Conv weight [Cout,Cin,k,k] as tiles of 12 output channels, each k-major over
+// Cin*k*k (zero rows past Cout); shape stays logical, size is ceil(Cout/12)*12*Cin*k*k floats.
+inline constexpr uint32_t kPackingConvRowTile12 = 2;
 
 struct FileHeader {
   char magic[8];

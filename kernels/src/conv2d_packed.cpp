@@ -1,0 +1,230 @@
+// Implicit-GEMM convolution on the GEMM micro-kernels (see conv.h for the layout).
+//
+// Per chunk (a block of <= 256 output pixels x a range of 12-channel tiles, one pool task):
+//   for each K block of 512 rows of the im2col matrix:
+//     build col[K block][pixel block] as 16-pixel panels in the thread's scratch (<= 512 KiB, L2)
+//     for each channel tile (mr rows):          // weight tile 12 x 512 = 24 KiB: stays in L1
+//       for each 32-pixel (AVX-512) / 16-pixel column tile:   // col panels stream from L2
+//         micro-kernel, C = y[co][p] with ldc = oh*ow: NCHW rows, bias per row
+// The im2col copy costs one load+store per element and is shared by every output channel
+// (>= 32 of them in DarkNet), against cout/32 FMA cycles per element for the kernel.
+// Every output element is one in-order FMA chain over kk, whatever the chunking: the result is
+// independent of the thread count.
+#include <algorithm>
+#include <cstring>
+
+#include "gemm_ukernel.h"
+#include "osmi/kernels/conv.h"
+#include "osmi/kernels/thread_pool.h"
+
+namespace osmi::kernels {
+namespace {
+
+using detail::UkArgs;
+using detail::UkTable;
+
+constexpr int kConvKc = 512;
+constexpr int kPixBlock = 256;
+constexpr int kPanel = 16;
+
+int round_up(int v, int m) { return (v + m - 1) / m * m; }
+
+struct PixelBlocking {
+  int nb;      // pixels per block (multiple of 32)
+  int blocks;
+};
+PixelBlocking pixel_blocking(int npix) {
+  const int blocks = std::max(1, (npix + kPixBlock - 1) / kPixBlock);
+  const int nb = round_up((npix + blocks - 1) / blocks, 32);
+  return {nb, (npix + nb - 1) / nb};
+}
+
+struct ConvJob {
+  const UkTable* t;
+  Conv2dShape s;
+  int oh, ow, npix, kdim;
+  const float* x;
+  const float* w;
+  const float* bias;
+  const float* res;
+  Act act;
+  float slope;
+  float* y;
+  float* scratch;
+  size_t per_thread;
+  int kc;
+  PixelBlocking pb;
+  int co_tiles, co_blocks;
+};
+
+// A run of panel lanes that lies in one output row.
+struct Segment {
+  int lane0, len, oy, ox0;
+};
+constexpr int kMaxPanels = kPixBlock / kPanel + 2;
+
+// col[kk0 + r][p0 + 16q + l] -> dst[(q * kc + r) * 16 + l], zero-padded (borders and lanes past
+// `count`). Rows of the same (ci, ky, kx) are done for all panels of the block at once, so the
+// index decomposition is paid once per row, and each output-row run is one memcpy (stride 1).
+void im2col_panels(const ConvJob& j, int p0, int count, int kk0, int kc, float* dst) {
+  const Conv2dShape& s = j.s;
+  const int pad = s.k / 2, taps = s.k * s.k, panels = (count + kPanel - 1) / kPanel;
+  const size_t plane = static_cast<size_t>(s.h) * s.w;
+  const size_t panel_stride = static_cast<size_t>(kc) * kPanel;
+
+  if (s.k == 1 && s.stride == 1) {  // col is x itself: [cin][npix]
+    for (int r = 0; r < kc; ++r) {
+      const float* src = j.x + static_cast<size_t>(kk0 + r) * plane + p0;
+      for (int q = 0; q < panels; ++q) {
+        float* d = dst + q * panel_stride + r * kPanel;
+        const int lanes = std::min(kPanel, count - q * kPanel);
+        std::memcpy(d, src + q * kPanel, sizeof(float) * lanes);
+        std::fill(d + lanes, d + kPanel, 0.0f);
+      }
+    }
+    return;
+  }
+
+  Segment seg[kMaxPanels][kPanel];
+  int nseg[kMaxPanels];
+  for (int q = 0; q < panels; ++q) {
+    const int lanes = std::min(kPanel, count - q * kPanel);
+    nseg[q] = 0;
+    for (int l = 0; l < lanes;) {
+      const int p = p0 + q * kPanel + l, oy = p / j.ow, ox = p % j.ow;
+      const int len = std::min(lanes - l, j.ow - ox);
+      seg[q][nseg[q]++] = {l, len, oy, ox};
+      l += len;
+    }
+  }
+  for (int r = 0; r < kc; ++r) {
+    const int kk = kk0 + r, ci = kk / taps, ky = (kk % taps) / s.k, kx = kk % s.k;
+    const float* xc = j.x + static_cast<size_t>(ci) * plane;
+    for (int q = 0; q < panels; ++q) {
+      float* d = dst + q * panel_stride + r * kPanel;
+      const int lanes = std::min(kPanel, count - q * kPanel);
+      for (int si = 0; si < nseg[q]; ++si) {
+        const Segment& sg = seg[q][si];
+        float* o = d + sg.lane0;
+        const int iy = sg.oy * s.stride + ky - pad;
+        if (iy < 0 || iy >= s.h) {
+          std::fill(o, o + sg.len, 0.0f);
+          continue;
+        }
+        const float* row = xc + static_cast<size_t>(iy) * s.w;
+        const int ix0 = sg.ox0 * s.stride + kx - pad;
+        if (s.stride == 1) {
+          const int lo = std::min(sg.len, std::max(0, -ix0));
+          const int hi = std::max(lo, std::min(sg.len, s.w - ix0));
+          std::fill(o, o + lo, 0.0f);
+          std::memcpy(o + lo, row + ix0 + lo, sizeof(float) * (hi - lo));
+          std::fill(o + hi, o + sg.len, 0.0f);
+        } else {
+          for (int l = 0; l < sg.len; ++l) {
+            const int ix = ix0 + l * s.stride;
+            o[l] = ix >= 0 && ix < s.w ? row[ix] : 0.0f;
+          }
+        }
+      }
+      std::fill(d + lanes, d + kPanel, 0.0f);
+    }
+  }
+}
+
+void conv_chunk(const ConvJob& j, int chunk, int thread) {
+  const UkTable& t = *j.t;
+  const int pbi = chunk % j.pb.blocks, cbi = chunk / j.pb.blocks;
+  const int p_begin = pbi * j.pb.nb, count = std::min(j.pb.nb, j.npix - p_begin);
+  const int ct_begin = static_cast<int>(int64_t(j.co_tiles) * cbi / j.co_blocks);
+  const int ct_end = static_cast<int>(int64_t(j.co_tiles) * (cbi + 1) / j.co_blocks);
+  if (count <= 0 || ct_begin >= ct_end) return;
+  float* col = j.scratch + j.per_thread * thread;
+  const int panels = (count + kPanel - 1) / kPanel;
+  const int tile_cols = t.np_max * kPanel;
+  const size_t npix = static_cast<size_t>(j.npix);
+
+  UkArgs g;
+  g.ldc = npix;
+  g.bias_per_row = true;
+  g.ldr = npix;
+  g.act = j.act;
+  g.slope = j.slope;
+  g.a_stride = kConvRowTile;
+  for (int kk0 = 0;; kk0 += j.kc) {
+    const int kc = std::min(j.kc, j.kdim - kk0);
+    im2col_panels(j, p_begin, count, kk0, kc, col);
+    g.kc = kc;
+    g.b_panel = static_cast<size_t>(kc) * kPanel;
+    g.load_c = kk0 != 0;
+    g.epilogue = kk0 + j.kc >= j.kdim;
+    for (int ct = ct_begin; ct < ct_end; ++ct) {
+      for (int sub = 0; sub < kConvRowTile; sub += t.mr_max) {
+        const int co0 = ct * kConvRowTile + sub;
+        if (co0 >= j.s.cout) break;
+        const int mr = std::min(t.mr_max, j.s.cout - co0);
+        g.a = j.w + (static_cast<size_t>(ct) * j.kdim + kk0) * kConvRowTile + sub;
+        g.bias = j.bias ? j.bias + co0 : nullptr;
+        for (int pp = 0; pp * tile_cols < count; ++pp) {
+          const int np = std::min(t.np_max, panels - pp * t.np_max);
+          const size_t p = static_cast<size_t>(p_begin) + pp * tile_cols;
+          g.ncols = std::min(np * kPanel, count - pp * tile_cols);
+          g.b = col + static_cast<size_t>(pp) * t.np_max * g.b_panel;
+          g.c = j.y + co0 * npix + p;
+          g.res = j.res ? j.res + co0 * npix + p : nullptr;
+          t.fn[np - 1][mr](g);
+        }
+      }
+    }
+    if (kk0 + j.kc >= j.kdim) break;
+  }
+}
+
+}  // namespace
+
+size_t conv_weight_floats(const Conv2dShape& s) {
+  return static_cast<size_t>(round_up(s.cout, kConvRowTile)) * s.cin * s.k * s.k;
+}
+
+void pack_conv_weight(const Conv2dShape& s, const float* w, float* packed) {
+  const size_t kdim = static_cast<size_t>(s.cin) * s.k * s.k;
+  const int tiles = (s.cout + kConvRowTile - 1) / kConvRowTile;
+  for (int t = 0; t < tiles; ++t)
+    for (size_t kk = 0; kk < kdim; ++kk)
+      for (int i = 0; i < kConvRowTile; ++i) {
+        const int co = t * kConvRowTile + i;
+        packed[(t * kdim + kk) * kConvRowTile + i] = co < s.cout ? w[co * kdim + kk] : 0.0f;
+      }
+}
+
+size_t conv2d_scratch_floats(const Conv2dShape& s, int threads) {
+  const int kdim = s.cin * s.k * s.k;
+  const PixelBlocking pb = pixel_blocking(s.out_h() * s.out_w());
+  return static_cast<size_t>(std::max(threads, 1)) * pb.nb * std::min(kConvKc, std::max(kdim, 1));
+}
+
+void conv2d_packed(const Conv2dShape& s, const float* x, const float* packed_w, const float* bias,
+                   const float* residual, Act act, float slope, float* y, float* scratch,
+                   ThreadPool* pool) {
+  const int oh = s.out_h(), ow = s.out_w(), npix = oh * ow;
+  if (npix <= 0 || s.cout <= 0) return;
+  const UkTable& t = detail::ukernels_for(active_isa());
+  const int kdim = s.cin * s.k * s.k;
+  const int threads = pool ? pool->threads() : 1;
+  ConvJob j{&t, s, oh, ow, npix, kdim, x, packed_w, bias, residual, act, slope, y, scratch, 0,
+            std::min(kConvKc, std::max(kdim, 1)), pixel_blocking(npix),
+            (s.cout + kConvRowTile - 1) / kConvRowTile, 1};
+  j.per_thread = static_cast<size_t>(j.pb.nb) * j.kc;
+  if (threads > 1 && int64_t(npix) * s.cout * kdim >= (int64_t(1) << 15)) {
+    const int want = 2 * threads;  // two chunks per thread absorb a slow or preempted core
+    if (j.pb.blocks < want) j.co_blocks = std::min(j.co_tiles, (want + j.pb.blocks - 1) / j.pb.blocks);
+  }
+  const int chunks = j.pb.blocks * j.co_blocks;
+  auto body = [](void* c, int chunk, int thread) { conv_chunk(*static_cast<const ConvJob*>(c), chunk, thread); };
+  if (!pool || chunks == 1) {
+    for (int c = 0; c < chunks; ++c) body(&j, c, 0);
+    return;
+  }
+  pool->run_indexed(chunks, body, &j);
+}
+
+}  // namespace osmi::kernels
