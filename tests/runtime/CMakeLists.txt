@@ -13,7 +13,7 @@ execute_process(COMMAND ${OSMI_PYTHON} -c "import xxhash"
 if(OSMI_XXHASH_RC EQUAL 0)
   add_test(NAME runtime.xxh64_vs_python
            COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/xxh64_vs_python.py
-                   $<TARGET_FILE:osmi_xxh64_print>)
+                   ${CMAKE_CROSSCOMPILING_EMULATOR} $<TARGET_FILE:osmi_xxh64_print>)
 else()
   message(STATUS "osmi: python3 has no xxhash module; runtime.xxh64_vs_python skipped")
 endif()

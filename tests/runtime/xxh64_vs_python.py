@@ -6,7 +6,8 @@ import xxhash
 
 
 def main() -> int:
-    out = subprocess.run([sys.argv[1]], check=True, capture_output=True, text=True).stdout
+    # argv[1:] is the printer command, with the cross emulator in front when there is one.
+    out = subprocess.run(sys.argv[1:], check=True, capture_output=True, text=True).stdout
     bad = 0
     lines = out.split()
     pairs = list(zip(lines[0::2], lines[1::2]))
