@@ -1,11 +1,13 @@
 // Implicit-GEMM convolution on the GEMM micro-kernels (see conv.h for the layout).
 //
-// Per chunk (a block of <= 256 output pixels x a range of 12-channel tiles, one pool task):
-//   for each K block of 512 rows of the im2col matrix:
-//     build col[K block][pixel block] as 16-pixel panels in the thread's scratch (<= 512 KiB, L2)
-//     for each channel tile (mr rows):          // weight tile 12 x 512 = 24 KiB: stays in L1
-//       for each 32-pixel (AVX-512) / 16-pixel column tile:   // col panels stream from L2
+// Per chunk (a block of <= 128 output pixels x a range of 12-channel tiles, one pool task):
+//   for each K block of 256 rows of the im2col matrix:
+//     build col[K block][pixel block] as 16-pixel panels in the thread's scratch (128 KiB, L2)
+//     for each 32-pixel (AVX-512) / 16-pixel column tile:  // col slice 256 x 32 = 32 KiB: L1
+//       for each channel tile (mr rows):     // weight K block (cout x 256, <= 1.8 MiB) from L2
 //         micro-kernel, C = y[co][p] with ldc = oh*ow: NCHW rows, bias per row
+// This is the GEMM driver's order (the vector operand's slice in L1, the broadcast operand
+// streaming from L2, 48 B per k step); 128 pixels keep the C block (cout x 128) in L2 too.
 // The im2col copy costs one load+store per element and is shared by every output channel
 // (>= 32 of them in DarkNet), against cout/32 FMA cycles per element for the kernel.
 // Every output element is one in-order FMA chain over kk, whatever the chunking: the result is
@@ -23,9 +25,10 @@ namespace {
 using detail::UkArgs;
 using detail::UkTable;
 
-constexpr int kConvKc = 512;
-constexpr int kPixBlock = 256;
+constexpr int kConvKc = 256;
+constexpr int kPixBlock = 128;
 constexpr int kPanel = 16;
+constexpr int kTilesPerCoBlock = 32;  // 384 channels
 
 int round_up(int v, int m) { return (v + m - 1) / m * m; }
 
@@ -157,21 +160,27 @@ void conv_chunk(const ConvJob& j, int chunk, int thread) {
     g.b_panel = static_cast<size_t>(kc) * kPanel;
     g.load_c = kk0 != 0;
     g.epilogue = kk0 + j.kc >= j.kdim;
-    for (int ct = ct_begin; ct < ct_end; ++ct) {
-      for (int sub = 0; sub < kConvRowTile; sub += t.mr_max) {
-        const int co0 = ct * kConvRowTile + sub;
-        if (co0 >= j.s.cout) break;
-        const int mr = std::min(t.mr_max, j.s.cout - co0);
-        g.a = j.w + (static_cast<size_t>(ct) * j.kdim + kk0) * kConvRowTile + sub;
-        g.bias = j.bias ? j.bias + co0 : nullptr;
-        for (int pp = 0; pp * tile_cols < count; ++pp) {
-          const int np = std::min(t.np_max, panels - pp * t.np_max);
-          const size_t p = static_cast<size_t>(p_begin) + pp * tile_cols;
-          g.ncols = std::min(np * kPanel, count - pp * tile_cols);
-          g.b = col + static_cast<size_t>(pp) * t.np_max * g.b_panel;
-          g.c = j.y + co0 * npix + p;
-          g.res = j.res ? j.res + co0 * npix + p : nullptr;
-          t.fn[np - 1][mr](g);
+    // Channel sub-blocks keep the weight K block (<= 32 tiles x 12 KiB) in L2 next to the col
+    // block and the C block, whatever cout is (1792 in the fusion would need 1.8 MiB).
+    for (int cb0 = ct_begin; cb0 < ct_end; cb0 += kTilesPerCoBlock) {
+      const int cb1 = std::min(ct_end, cb0 + kTilesPerCoBlock);
+      for (int pp = 0; pp * tile_cols < count; ++pp) {
+        const int np = std::min(t.np_max, panels - pp * t.np_max);
+        const size_t p = static_cast<size_t>(p_begin) + pp * tile_cols;
+        const detail::UkFn* fns = t.fn[np - 1];
+        g.ncols = std::min(np * kPanel, count - pp * tile_cols);
+        g.b = col + static_cast<size_t>(pp) * t.np_max * g.b_panel;
+        for (int ct = cb0; ct < cb1; ++ct) {
+          for (int sub = 0; sub < kConvRowTile; sub += t.mr_max) {
+            const int co0 = ct * kConvRowTile + sub;
+            if (co0 >= j.s.cout) break;
+            const int mr = std::min(t.mr_max, j.s.cout - co0);
+            g.a = j.w + (static_cast<size_t>(ct) * j.kdim + kk0) * kConvRowTile + sub;
+            g.bias = j.bias ? j.bias + co0 : nullptr;
+            g.c = j.y + co0 * npix + p;
+            g.res = j.res ? j.res + co0 * npix + p : nullptr;
+            fns[mr](g);
+          }
         }
       }
     }
