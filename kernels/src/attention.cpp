@@ -1,5 +1,7 @@
 // attention_heads: K transposed per head into [dh][lk_pad] (so the score micro-tile reads keys
-// as vectors), then the flash core of the active ISA over (head, 48-row block) chunks.
+// as vectors) and V copied per head into contiguous [lk][dh] (the projections leave V rows 3e
+// floats apart: a multiple of 4 KiB, so a block of V rows would fall into one L1 set and one
+// TLB entry each), then the flash core of the active ISA over (head, 48-row block) chunks.
 #include <algorithm>
 #include <cmath>
 
@@ -46,8 +48,9 @@ void run_chunks(ThreadPool* pool, int n, F&& f) {
 
 }  // namespace
 
+// K^T [heads][dh][lk_pad] | V [heads][lk][dh]
 size_t attention_heads_scratch_floats(int lk, int e) {
-  return static_cast<size_t>(e) * lk_padded(lk);
+  return static_cast<size_t>(e) * lk_padded(lk) + static_cast<size_t>(e) * lk;
 }
 
 void attention_heads(int lq, int lk, int e, int heads, const float* q, int ldq, const float* k,
@@ -56,15 +59,27 @@ void attention_heads(int lq, int lk, int e, int heads, const float* q, int ldq, 
   if (lq <= 0 || lk <= 0) return;
   const int dh = e / heads, lk_pad = lk_padded(lk);
   float* kt = scratch;
+  float* vh = kt + static_cast<size_t>(e) * lk_pad;
   run_chunks(pool, heads, [&](int h) {
     float* kth = kt + static_cast<size_t>(h) * dh * lk_pad;
+    // Rows of K read in order, K^T written in 16-key strips: both sides stay in cache.
+    for (int j0 = 0; j0 < lk; j0 += 16) {
+      const int j1 = std::min(lk, j0 + 16);
+      for (int d = 0; d < dh; ++d) {
+        float* row = kth + static_cast<size_t>(d) * lk_pad;
+        for (int j = j0; j < j1; ++j) row[j] = k[static_cast<size_t>(j) * ldk + h * dh + d];
+      }
+    }
     for (int d = 0; d < dh; ++d) {
       float* row = kth + static_cast<size_t>(d) * lk_pad;
-      for (int j = 0; j < lk; ++j) row[j] = k[static_cast<size_t>(j) * ldk + h * dh + d];
       std::fill(row + lk, row + lk_pad, 0.0f);
     }
+    float* vhh = vh + static_cast<size_t>(h) * lk * dh;
+    for (int j = 0; j < lk; ++j)
+      std::copy(v + static_cast<size_t>(j) * ldv + h * dh, v + static_cast<size_t>(j) * ldv + (h + 1) * dh,
+                vhh + static_cast<size_t>(j) * dh);
   });
-  const FlashArgs a{lq, lk, dh, lk_pad, q, ldq, kt, v, ldv, o, ldo,
+  const FlashArgs a{lq, lk, dh, lk_pad, q, ldq, kt, vh, dh, static_cast<size_t>(lk) * dh, o, ldo,
                     static_cast<float>(1.0 / std::sqrt(static_cast<double>(dh)))};
   const FlashFn fn = flash_for(dh);
   const int blocks = (lq + kRowsPerChunk - 1) / kRowsPerChunk;

@@ -1,6 +1,7 @@
 // Per-ISA flash attention cores behind attention.h (private); flash_attention__avx512 is in
 // flash_attention__avx512.cpp.
 #pragma once
+#include <cstddef>
 
 namespace osmi::kernels {
 
@@ -9,8 +10,9 @@ struct FlashArgs {
   const float* q;          // row i, head h at q + i * ldq + h * dh
   int ldq;
   const float* kt;         // head h: [dh][lk_pad] at kt + h * dh * lk_pad, zero past lk
-  const float* v;          // row j, head h at v + j * ldv + h * dh
+  const float* v;          // row j, head h at v + h * v_head + j * ldv
   int ldv;
+  size_t v_head;
   float* o;                // row i, head h at o + i * ldo + h * dh
   int ldo;
   float scale;             // 1 / sqrt(dh)

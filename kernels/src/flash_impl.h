@@ -99,7 +99,7 @@ void flash_rows(const FlashArgs& a, int head, int q0, int q1) {
   static_assert(64 % KB == 0, "lk_pad is a multiple of 64");
   const size_t hoff = static_cast<size_t>(head) * a.dh;
   const float* kt = a.kt + hoff * a.lk_pad;
-  const float* v = a.v + hoff;
+  const float* v = a.v + static_cast<size_t>(head) * a.v_head;
   // Running max / denominator per row; slots past q1 - q0 belong to the padding rows of the
   // last group (kFlashMaxRows is a multiple of MR, so they stay inside the array).
   static_assert(kFlashMaxRows % MR == 0);
