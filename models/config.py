@@ -1,6 +1,8 @@
 """OSMI-3D model config (spec §15): a dataclass parsed from JSON with strict validation.
 
-Unknown fields are an error, missing optional fields take the §15 defaults (the paper config), and the
+Unknown fields are an error. The architecture fields of the §9 table (REQUIRED below) must be present;
+the optional ones (pixel_scale, bn_eps, ln_eps, gn_groups, pml_reg, use_*) take the §15 paper-config
+defaults when missing — the same rule as the C++ converter (models/graph/config.cpp). The
 derived-width rules of §15 are checked so a bad config fails here with one line instead of deep inside
 a shape mismatch.
 """
@@ -13,6 +15,10 @@ from dataclasses import dataclass, field
 from typing import List
 
 CONFIG_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")
+
+
+REQUIRED = ("H", "W", "w0", "blocks", "neck_blocks", "d_sbae", "h_sbae", "ff_sbae", "n_crs", "d_llp",
+            "d_vci", "d_os", "d_ova", "N_near", "d", "h", "ff", "n_enc", "n_dec", "N_q")
 
 
 class ConfigError(ValueError):
@@ -92,6 +98,9 @@ class Config:
         for name in raw:
             if name not in known:
                 raise ConfigError(f"config: unknown field '{name}'")
+        for name in REQUIRED:
+            if name not in raw:
+                raise ConfigError(f"config: missing required field '{name}'")
         values = {}
         for name, f in known.items():
             if name not in raw:

@@ -4,7 +4,7 @@ import tempfile
 import unittest
 
 import osmi_test_util  # noqa: F401
-from config import Config, ConfigError, config_from_json, load_config
+from config import REQUIRED, Config, ConfigError, config_from_json, load_config
 
 
 def paper_dict():
@@ -22,8 +22,16 @@ class ConfigTest(unittest.TestCase):
         self.assertEqual((demo.C3, demo.d_hmix, demo.grid), (128, 192, (4, 4)))
         self.assertEqual(load_config("tiny").d_sbae, 64)
 
-    def test_defaults_are_the_paper_config(self):
-        self.assertEqual(Config.from_dict({}), load_config("paper"))
+    def test_optional_defaults_are_the_paper_config(self):
+        raw = {k: v for k, v in paper_dict().items() if k in REQUIRED}
+        self.assertEqual(Config.from_dict(raw), load_config("paper"))
+
+    def test_missing_required_field_is_named(self):
+        for name in REQUIRED:
+            raw = paper_dict()
+            del raw[name]
+            with self.assertRaisesRegex(ConfigError, f"missing required field '{name}'"):
+                Config.from_dict(raw)
 
     def test_json_round_trip(self):
         cfg = load_config("demo")
