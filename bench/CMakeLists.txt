@@ -25,6 +25,12 @@ endif()
 # Benches that need the x86 FMA-peak probe (bench/peak_fma.h) and the GEMM peers.
 set(osmi_peer_benches gemm_bench conv_bench)
 
+if(osmi_have_gemm_peers)
+  add_library(osmi_bench_eigen STATIC peers/eigen_peer.cpp)
+  target_compile_options(osmi_bench_eigen PRIVATE -march=native)
+  target_link_libraries(osmi_bench_eigen PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
+endif()
+
 file(GLOB OSMI_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 foreach(src ${OSMI_BENCH_SOURCES})
   get_filename_component(name ${src} NAME_WE)
@@ -38,7 +44,7 @@ foreach(src ${OSMI_BENCH_SOURCES})
   target_link_libraries(${name} PRIVATE osmi_runtime benchmark::benchmark)
   if(name IN_LIST osmi_peer_benches)
     target_include_directories(${name} PRIVATE ${OSMI_OPENBLAS_INCLUDE} ${OSMI_DNNL_INCLUDE})
-    target_link_libraries(${name} PRIVATE ${OSMI_OPENBLAS_LIB} ${OSMI_DNNL_LIB} Eigen3::Eigen
+    target_link_libraries(${name} PRIVATE ${OSMI_OPENBLAS_LIB} ${OSMI_DNNL_LIB} osmi_bench_eigen
                           OpenMP::OpenMP_CXX)
     if(OpenCV_FOUND)
       target_link_libraries(${name} PRIVATE ${OpenCV_LIBS})

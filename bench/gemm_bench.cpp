@@ -3,14 +3,14 @@
 // Counters: GFLOPS (2·m·n·k per iteration) and pct_peak = GFLOPS / (threads x the single-core
 // FMA peak measured in this binary for the ISA the implementation uses; peers use AVX-512).
 // Peers are configured at their best: OpenBLAS threads via openblas_set_num_threads, oneDNN and
-// Eigen via OpenMP (omp_set_num_threads / Eigen::setNbThreads); each warmed up before timing.
+// Eigen via OpenMP (omp_set_num_threads / Eigen::setNbThreads), Eigen compiled -march=native
+// (bench/peers); each warmed up before timing.
 // Data stays in the (480 MiB) L3 between iterations: the numbers are warm-cache throughput.
 #include <benchmark/benchmark.h>
 #include <cblas.h>
 #include <omp.h>
 #include <oneapi/dnnl/dnnl.h>
 
-#include <Eigen/Core>
 #include <cstdio>
 #include <iterator>
 #include <memory>
@@ -22,6 +22,7 @@
 #include "osmi/kernels/gemm.h"
 #include "osmi/kernels/thread_pool.h"
 #include "peak_fma.h"
+#include "peers/eigen_peer.h"
 
 extern "C" void openblas_set_num_threads(int);
 
@@ -119,12 +120,12 @@ void bm_onednn(benchmark::State& st, Shape s, int threads) {
 }
 
 void bm_eigen(benchmark::State& st, Shape s, int threads) {
-  Eigen::setNbThreads(threads);
-  using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  RowMat x = RowMat::Random(s.m, s.k), w = RowMat::Random(s.n, s.k), y(s.m, s.n);
-  y.noalias() = x * w.transpose();
+  osmi::bench::eigen_set_threads(threads);
+  auto x = rnd(size_t(s.m) * s.k, 1), w = rnd(size_t(s.n) * s.k, 2);
+  std::vector<float> y(size_t(s.m) * s.n);
+  osmi::bench::eigen_gemm_nt(s.m, s.n, s.k, x.data(), w.data(), y.data());
   for (auto _ : st) {
-    y.noalias() = x * w.transpose();
+    osmi::bench::eigen_gemm_nt(s.m, s.n, s.k, x.data(), w.data(), y.data());
     benchmark::DoNotOptimize(y.data());
   }
   set_counters(st, s, threads, g_peak_avx512);
@@ -140,6 +141,7 @@ int main(int argc, char** argv) {
   if (!has512) g_peak_avx512 = g_peak_avx2;  // peers then run AVX2 code too
   benchmark::AddCustomContext("fma_peak_avx512_gflops_1core", std::to_string(g_peak_avx512));
   benchmark::AddCustomContext("fma_peak_avx2_gflops_1core", std::to_string(g_peak_avx2));
+  benchmark::AddCustomContext("eigen_simd", osmi::bench::eigen_simd());
   std::fprintf(stderr, "measured single-core FMA peak: avx512 %.1f GFLOP/s, avx2 %.1f GFLOP/s\n",
                g_peak_avx512, g_peak_avx2);
   std::vector<Shape> shapes(std::begin(kShapes), std::end(kShapes));

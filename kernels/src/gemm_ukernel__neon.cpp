@@ -1,7 +1,8 @@
 // NEON (aarch64) GEMM micro-kernels: MR (1..6) rows x one panel of 16 columns (four q registers).
 // The 6x16 tile holds 24 accumulators + 4 of B + 1 of A = 29 of 32 q registers; per k step 24
 // FMLA (by scalar) against 4 vector loads and one scalar-ish load per row.
-// Compiled only for ARM targets (kernels/CMakeLists.txt file-name convention).
+// Compiled only for ARM targets (kernels/CMakeLists.txt file-name convention); checked under
+// qemu by tests/kernels/gemm_conv_cross_check.cpp (see its header).
 #include <arm_neon.h>
 
 #include "gemm_ukernel.h"
@@ -9,6 +10,18 @@
 
 namespace osmi::kernels::detail {
 namespace {
+
+// acc + b * s, fused where the ISA has it (aarch64 always; armv7 only with VFPv4 / -mfpu=neon-vfpv4,
+// otherwise the separately rounded multiply-accumulate, still in the same kk order).
+inline float32x4_t fma_n(float32x4_t acc, float32x4_t b, float s) {
+#if defined(__aarch64__)
+  return vfmaq_n_f32(acc, b, s);
+#elif defined(__ARM_FEATURE_FMA)
+  return vfmaq_f32(acc, b, vdupq_n_f32(s));
+#else
+  return vmlaq_n_f32(acc, b, s);
+#endif
+}
 
 template <int MR>
 void neon_full(const UkArgs& g) {
@@ -25,10 +38,10 @@ void neon_full(const UkArgs& g) {
 #pragma GCC unroll 8
     for (int i = 0; i < MR; ++i) {
       const float ai = a[i];
-      acc[i][0] = vfmaq_n_f32(acc[i][0], b0, ai);
-      acc[i][1] = vfmaq_n_f32(acc[i][1], b1, ai);
-      acc[i][2] = vfmaq_n_f32(acc[i][2], b2, ai);
-      acc[i][3] = vfmaq_n_f32(acc[i][3], b3, ai);
+      acc[i][0] = fma_n(acc[i][0], b0, ai);
+      acc[i][1] = fma_n(acc[i][1], b1, ai);
+      acc[i][2] = fma_n(acc[i][2], b2, ai);
+      acc[i][3] = fma_n(acc[i][3], b3, ai);
     }
     a += as;
     b += 16;

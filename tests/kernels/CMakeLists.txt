@@ -60,3 +60,9 @@ add_executable(osmi_kernels_attn_test vmath_test.cpp sinkhorn_simd_test.cpp norm
   attention_simd_test.cpp transformer_simd_test.cpp)
 target_link_libraries(osmi_kernels_attn_test PRIVATE osmi_kernels GTest::gtest_main)
 gtest_discover_tests(osmi_kernels_attn_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 60)
+
+# The same GEMM/conv checks without gtest, so they also run cross-compiled under qemu (see the
+# command in the source's header); natively it is one more ctest.
+add_executable(osmi_gemm_conv_cross_check gemm_conv_cross_check.cpp)
+target_link_libraries(osmi_gemm_conv_cross_check PRIVATE osmi_kernels)
+add_test(NAME kernels.gemm_conv_cross_check COMMAND osmi_gemm_conv_cross_check)

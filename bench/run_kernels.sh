@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Runs the kernel benchmarks and regenerates bench/results/kernels.md + kernels.json.
+#   bench/run_kernels.sh [BUILD_DIR] [MIN_TIME_SECONDS] [REPETITIONS]
+# BUILD_DIR must hold a Release build with bench/gemm_bench and bench/conv_bench.
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+build="${1:-$root/build/release}"
+min_time="${2:-0.2}"
+reps="${3:-3}"
+out="$root/bench/results"
+mkdir -p "$out"
+tmp="$(mktemp -d)"
+trap 'rm -rf "$tmp"' EXIT
+# Peers at their best on 2 cores: OpenMP (oneDNN, Eigen) and OpenBLAS threads are set per
+# benchmark from the code; passive waiting stops idle OpenMP/OpenBLAS threads from spinning
+# against the next benchmark (and against ours).
+export OMP_WAIT_POLICY=PASSIVE
+common=(--benchmark_min_time="$min_time" --benchmark_repetitions="$reps" --benchmark_format=console)
+"$build/bench/gemm_bench" "${common[@]}" --benchmark_out="$tmp/gemm.json" --benchmark_out_format=json \
+  ${OSMI_GEMM_FILTER:+--benchmark_filter="$OSMI_GEMM_FILTER"}
+"$build/bench/conv_bench" "${common[@]}" --benchmark_out="$tmp/conv.json" --benchmark_out_format=json \
+  ${OSMI_CONV_FILTER:+--benchmark_filter="$OSMI_CONV_FILTER"}
+cp "$tmp/gemm.json" "$out/gemm_raw.json"
+cp "$tmp/conv.json" "$out/conv_raw.json"
+(cd "$root" && /usr/bin/python3 bench/report_kernels.py "$out/kernels.md" "$out/kernels.json" \
+  "$tmp/gemm.json" "$tmp/conv.json")
+echo "wrote $out/kernels.md"
