@@ -99,7 +99,7 @@ void bm_mha(benchmark::State& st, MhaShape s, k::Isa isa, int threads) {
   const auto xq = rnd(size_t(s.lq) * s.e, 11, 1.0f), xk = rnd(size_t(s.lk) * s.e, 12, 1.0f);
   const auto pq = rnd(size_t(s.lq) * s.e, 13, 1.0f), pk = rnd(size_t(s.lk) * s.e, 14, 1.0f);
   const bool self = s.lq == s.lk;
-  std::vector<float> out(size_t(s.lq) * s.e), scratch(k::mha_packed_scratch_floats({s.lq, s.lk, s.e, s.heads}));
+  std::vector<float> out(size_t(s.lq) * s.e), scratch(k::mha_packed_scratch_floats({s.lq, s.lk, s.e, s.heads}, threads));
   k::ThreadPool pool({threads, 50});
   const float* qp = s.pos ? pq.data() : nullptr;
   const float* kp = s.pos ? (self ? qp : pk.data()) : nullptr;
@@ -132,7 +132,7 @@ void bm_encoder(benchmark::State& st, k::Isa isa, int threads) {
   const PackedFfn f(e, ff);
   const PackedLn n1(e), n2(e);
   const auto x = rnd(size_t(l) * e, 16, 1.0f), pos = rnd(size_t(l) * e, 17, 1.0f);
-  std::vector<float> y(x.size()), scratch(k::encoder_layer_packed_scratch_floats(l, e, h, ff));
+  std::vector<float> y(x.size()), scratch(k::encoder_layer_packed_scratch_floats(l, e, h, ff, threads));
   k::ThreadPool pool({threads, 50});
   const k::EncoderLayerPacked w{sa.w(), f.w(), n1.w(), n2.w()};
   for (auto _ : st) {
@@ -151,7 +151,7 @@ void bm_decoder(benchmark::State& st, int lq, int lk, int e, int ff, bool pos, k
   const PackedLn n1(e), n2(e), n3(e);
   const auto t = rnd(size_t(lq) * e, 18, 1.0f), mem = rnd(size_t(lk) * e, 19, 1.0f);
   const auto qpos = rnd(size_t(lq) * e, 20, 1.0f), mpos = rnd(size_t(lk) * e, 21, 1.0f);
-  std::vector<float> y(t.size()), scratch(k::decoder_layer_packed_scratch_floats(lq, lk, e, h, ff));
+  std::vector<float> y(t.size()), scratch(k::decoder_layer_packed_scratch_floats(lq, lk, e, h, ff, threads));
   k::ThreadPool pool({threads, 50});
   const k::DecoderLayerPacked w{sa.w(), ca.w(), f.w(), n1.w(), n2.w(), n3.w()};
   for (auto _ : st) {

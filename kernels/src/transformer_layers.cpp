@@ -1,34 +1,44 @@
 // Packed transformer layers. Scratch: sub [l][e] (the sublayer output with its residual) |
-// shared (mha_packed scratch, then the FFN hidden [l][ff]).
+// shared (mha_packed scratch, then the FFN's GEMM scratch and hidden [l][ff]).
 #include <algorithm>
 
 #include "osmi/kernels/gemm.h"
 #include "osmi/kernels/norm.h"
+#include "osmi/kernels/thread_pool.h"
 #include "osmi/kernels/transformer.h"
 
 namespace osmi::kernels {
 namespace {
 
 // y <- norm(y + linear2(relu(linear1(y)))), residual fused into linear2's epilogue.
+size_t ffn_scratch(int l, int e, int ff, int threads) {
+  return std::max(gemm_packed_scratch_floats(l, e, threads), gemm_packed_scratch_floats(l, ff, threads)) +
+         static_cast<size_t>(l) * ff;
+}
+
 void ffn_block(int l, int e, int ff, float eps, const FfnPackedWeights& f, const LnWeights& n,
-               float* y, float* sub, float* hidden, ThreadPool* pool) {
+               float* y, float* sub, float* shared, ThreadPool* pool) {
+  const int threads = pool ? pool->threads() : 1;
+  float* gs = shared;
+  float* hidden = shared + std::max(gemm_packed_scratch_floats(l, e, threads),
+                                    gemm_packed_scratch_floats(l, ff, threads));
   GemmEpilogue e1;
   e1.bias = f.l1_b;
   e1.act = Act::ReLU;
-  gemm_packed(l, ff, e, y, e, f.l1_w, hidden, ff, e1, pool);
+  gemm_packed(l, ff, e, y, e, f.l1_w, hidden, ff, e1, pool, gs);
   GemmEpilogue e2;
   e2.bias = f.l2_b;
   e2.residual = y;
   e2.ldr = e;
-  gemm_packed(l, e, ff, hidden, ff, f.l2_w, sub, e, e2, pool);
+  gemm_packed(l, e, ff, hidden, ff, f.l2_w, sub, e, e2, pool, gs);
   layernorm(l, e, sub, nullptr, n.w, n.b, eps, y, pool);
 }
 
 }  // namespace
 
-size_t encoder_layer_packed_scratch_floats(int l, int e, int heads, int ff) {
-  const size_t shared = std::max(mha_packed_scratch_floats({l, l, e, heads}),
-                                 static_cast<size_t>(l) * ff);
+size_t encoder_layer_packed_scratch_floats(int l, int e, int heads, int ff, int threads) {
+  const size_t shared = std::max(mha_packed_scratch_floats({l, l, e, heads}, threads),
+                                 ffn_scratch(l, e, ff, threads));
   return static_cast<size_t>(l) * e + shared;
 }
 
@@ -42,10 +52,10 @@ void encoder_layer_packed(int l, int e, int heads, int ff, float eps, const Enco
   ffn_block(l, e, ff, eps, w.ffn, w.n2, y, sub, shared, pool);
 }
 
-size_t decoder_layer_packed_scratch_floats(int lq, int lk, int e, int heads, int ff) {
-  const size_t shared = std::max({mha_packed_scratch_floats({lq, lq, e, heads}),
-                                  mha_packed_scratch_floats({lq, lk, e, heads}),
-                                  static_cast<size_t>(lq) * ff});
+size_t decoder_layer_packed_scratch_floats(int lq, int lk, int e, int heads, int ff, int threads) {
+  const size_t shared = std::max({mha_packed_scratch_floats({lq, lq, e, heads}, threads),
+                                  mha_packed_scratch_floats({lq, lk, e, heads}, threads),
+                                  ffn_scratch(lq, e, ff, threads)});
   return static_cast<size_t>(lq) * e + shared;
 }
 

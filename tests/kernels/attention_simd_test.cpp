@@ -176,7 +176,7 @@ void run_mha_case(const MhaCase& c, k::ThreadPool* pool) {
   k::pack_weight_nk(3 * e, e, in_w.data(), pin.data());
   k::pack_weight_nk(e, e, out_w.data(), pout.data());
   std::vector<float> got(want.size());
-  std::vector<float> scratch(k::mha_packed_scratch_floats({c.lq, c.lk, e, c.heads}));
+  std::vector<float> scratch(k::mha_packed_scratch_floats({c.lq, c.lk, e, c.heads}, pool ? pool->threads() : 1));
   k::mha_packed({c.lq, c.lk, e, c.heads}, {pin.data(), in_b.data(), pout.data(), out_b.data()},
                 xq.data(), qp, c.self ? xq.data() : xkv.data(), c.self ? qp : kp,
                 c.residual ? res.data() : nullptr, got.data(), scratch.data(), pool);

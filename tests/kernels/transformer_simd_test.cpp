@@ -114,7 +114,7 @@ TEST_P(TransformerSimd, EncoderLayerMatchesReference) {
       k::encoder_layer_ref(l, e, heads, ff, 1e-5f, {sa.ref(), f.ref(), n1.w(), n2.w()}, x.data(),
                            p, want.data(), rs.data());
       std::vector<float> got1(x.size()), got2(x.size());
-      std::vector<float> ps(k::encoder_layer_packed_scratch_floats(l, e, heads, ff));
+      std::vector<float> ps(k::encoder_layer_packed_scratch_floats(l, e, heads, ff, pool.threads()));
       const k::EncoderLayerPacked w{sa.pk(), f.pk(), n1.w(), n2.w()};
       k::encoder_layer_packed(l, e, heads, ff, 1e-5f, w, x.data(), p, got1.data(), ps.data(),
                               nullptr);
@@ -140,7 +140,7 @@ TEST_P(TransformerSimd, DecoderLayerMatchesReference) {
     k::decoder_layer_ref(lq, lk, e, heads, ff, 1e-5f, {sa.ref(), ca.ref(), f.ref(), n1.w(), n2.w(), n3.w()},
                          tgt.data(), mem.data(), qpos.data(), mpos.data(), want.data(), rs.data());
     std::vector<float> got1(tgt.size()), got2(tgt.size());
-    std::vector<float> ps(k::decoder_layer_packed_scratch_floats(lq, lk, e, heads, ff));
+    std::vector<float> ps(k::decoder_layer_packed_scratch_floats(lq, lk, e, heads, ff, pool.threads()));
     const k::DecoderLayerPacked w{sa.pk(), ca.pk(), f.pk(), n1.w(), n2.w(), n3.w()};
     k::decoder_layer_packed(lq, lk, e, heads, ff, 1e-5f, w, tgt.data(), mem.data(), qpos.data(),
                             mpos.data(), got1.data(), ps.data(), nullptr);

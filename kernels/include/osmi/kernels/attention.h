@@ -31,7 +31,9 @@ struct MhaPackedWeights {
   const float* out_b;  // [e]
 };
 
-size_t mha_packed_scratch_floats(const MhaShape& s);
+// threads: the pool's thread count (1 without a pool); the projections' GEMMs pack their
+// activations into a slice of this scratch per thread (gemm_packed_scratch_floats).
+size_t mha_packed_scratch_floats(const MhaShape& s, int threads);
 // out [lq][e] = mha(q = q_in (+ q_pos), k = kv_in (+ k_pos), v = kv_in) (+ residual [lq][e]).
 // Positions and residual nullable. out must not alias any input. When q_in == kv_in and
 // q_pos == k_pos (self-attention) the q and k projections are one GEMM (q, k and v one GEMM

@@ -26,14 +26,15 @@ struct EncoderLayerPacked { MhaPackedWeights sa; FfnPackedWeights ffn; LnWeights
 struct DecoderLayerPacked { MhaPackedWeights sa, ca; FfnPackedWeights ffn; LnWeights n1, n2, n3; };
 
 // x <- n1(x + sa(q=k=x+pos, v=x)); x <- n2(x + ffn(x)). pos nullable; y may not alias x.
-size_t encoder_layer_packed_scratch_floats(int l, int e, int heads, int ff);
+// threads: the pool's thread count (1 without a pool), as for mha_packed_scratch_floats.
+size_t encoder_layer_packed_scratch_floats(int l, int e, int heads, int ff, int threads);
 void encoder_layer_packed(int l, int e, int heads, int ff, float eps, const EncoderLayerPacked& w,
                           const float* x, const float* pos, float* y, float* scratch,
                           ThreadPool* pool);
 
 // t <- n1(t + sa(q=k=t+qpos, v=t)); t <- n2(t + ca(q=t+qpos, k=mem+mpos, v=mem));
 // t <- n3(t + ffn(t)). qpos/mpos nullable; y may not alias tgt or mem.
-size_t decoder_layer_packed_scratch_floats(int lq, int lk, int e, int heads, int ff);
+size_t decoder_layer_packed_scratch_floats(int lq, int lk, int e, int heads, int ff, int threads);
 void decoder_layer_packed(int lq, int lk, int e, int heads, int ff, float eps,
                           const DecoderLayerPacked& w, const float* tgt, const float* mem,
                           const float* qpos, const float* mpos, float* y, float* scratch,
