@@ -1,9 +1,8 @@
-// Persistent worker pool. One job at a time: run() publishes (fn, ctx, n), bumps a generation
-// counter, and every participant (caller included) claims chunk indices from one atomic counter
-// until it passes n. run() returns only after every worker has reported back for this
-// generation, so no worker can still touch the job (or claim an index of the next one) after
-// the caller moves on: the per-run cost is one barrier, which is what makes reuse of job fields
-// and the chunk counter safe without allocation.
+// Persistent worker pool. One job at a time: run() publishes (fn, ctx) and a job word holding
+// (generation, chunk count, next chunk); every participant (caller included) claims chunks by
+// CAS on that word and counts them complete. run() returns when all chunks are complete, not
+// when all workers have checked in, so a sleeping or descheduled worker never delays a job
+// that the others already finished (see the job-word comment for why that is still safe).
 //
 // Waiting: a worker spins (with a pause hint) for spin_us after its last job, then sleeps on a
 // condition variable; the generation bump happens under the mutex, so a wake-up cannot be lost.
@@ -62,52 +61,99 @@ void set_flush_denormals() {
 #endif
 }
 
+// The job word packs (generation : 24 | chunk count : 20 | next chunk : 20). A chunk is claimed
+// by a CAS on the whole word, so a worker that wakes late, after its job finished and maybe a
+// new one started, can never claim an index of the wrong job: its CAS sees another generation.
+// fn/ctx are read only after a successful claim, and run() cannot return (and the next run()
+// cannot overwrite them) before that claimed chunk is counted complete.
+constexpr int kIndexBits = 20, kCountBits = 20;
+constexpr uint64_t kIndexMask = (1ull << kIndexBits) - 1;
+constexpr uint64_t kCountMask = (1ull << kCountBits) - 1;
+constexpr int kMaxChunksPerJob = static_cast<int>(kIndexMask);
+
+inline uint32_t word_gen(uint64_t w) { return static_cast<uint32_t>(w >> (kIndexBits + kCountBits)); }
+inline uint32_t word_count(uint64_t w) { return static_cast<uint32_t>((w >> kIndexBits) & kCountMask); }
+inline uint32_t word_index(uint64_t w) { return static_cast<uint32_t>(w & kIndexMask); }
+inline uint64_t make_word(uint32_t gen, uint32_t count) {
+  return (uint64_t(gen & 0xFFFFFFu) << (kIndexBits + kCountBits)) | (uint64_t(count) << kIndexBits);
+}
+
 struct ThreadPool::Impl {
   int threads = 1;
   int spin_us = 50;
   std::vector<std::thread> workers;
 
-  // Current job; written by run() before the generation bump (release), read after (acquire).
-  // run() is run_indexed() with a trampoline that drops the thread index.
+  // Current job; written by run() before the job word is published (release).
   void (*fn)(void*, int, int) = nullptr;
   void* ctx = nullptr;
-  int n = 0;
-  alignas(64) std::atomic<int> next{0};            // next unclaimed chunk
-  alignas(64) std::atomic<int> workers_done{0};    // workers finished with this generation
-  alignas(64) std::atomic<uint64_t> generation{0};
-  bool stop = false;  // guarded by mu
+  alignas(64) std::atomic<uint64_t> work{0};
+  alignas(64) std::atomic<int> completed{0};  // chunks of the current job finished
+  uint32_t gen = 0;                           // caller-side generation counter
+  std::atomic<bool> stop{false};
   std::mutex mu;
   std::condition_variable cv;
 
-  void claim_chunks(int thread) {
-    const int count = n;
-    for (int i = next.fetch_add(1, std::memory_order_relaxed); i < count;
-         i = next.fetch_add(1, std::memory_order_relaxed))
-      fn(ctx, i, thread);
+  // Claims the next chunk of generation g, or returns -1 when there is none.
+  int claim(uint32_t g) {
+    uint64_t v = work.load(std::memory_order_acquire);
+    for (;;) {
+      if (word_gen(v) != (g & 0xFFFFFFu) || word_index(v) >= word_count(v)) return -1;
+      if (work.compare_exchange_weak(v, v + 1, std::memory_order_acq_rel, std::memory_order_acquire))
+        return static_cast<int>(word_index(v));
+    }
   }
 
-  // Returns false when the pool is shutting down.
-  bool wait_for_job(uint64_t seen) {
+  void run_claims(uint32_t g, int thread) {
+    for (int i = claim(g); i >= 0; i = claim(g)) {
+      fn(ctx, i, thread);
+      completed.fetch_add(1, std::memory_order_release);
+    }
+  }
+
+  // Waits until the job word shows a generation other than `seen`; false on shutdown.
+  bool wait_for_job(uint32_t seen) {
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::microseconds(spin_us);
     for (int iter = 0;; ++iter) {
-      if (generation.load(std::memory_order_acquire) != seen) return true;
+      if (stop.load(std::memory_order_acquire)) return false;
+      if (word_gen(work.load(std::memory_order_acquire)) != seen) return true;
       // Reading the clock every iteration would dominate a short spin; every 64 is plenty.
       if ((iter & 63) == 63 && std::chrono::steady_clock::now() >= deadline) break;
       cpu_relax();
     }
     std::unique_lock<std::mutex> lock(mu);
-    cv.wait(lock, [&] { return stop || generation.load(std::memory_order_acquire) != seen; });
-    return !stop;
+    cv.wait(lock, [&] {
+      return stop.load(std::memory_order_acquire) ||
+             word_gen(work.load(std::memory_order_acquire)) != seen;
+    });
+    return !stop.load(std::memory_order_acquire);
   }
 
   void worker_main(int index, bool pin, int first_cpu) {
     set_flush_denormals();
     if (pin) pin_current_thread(first_cpu + index);
-    uint64_t seen = 0;
+    uint32_t seen = 0;
     while (wait_for_job(seen)) {
-      seen = generation.load(std::memory_order_acquire);
-      claim_chunks(index);
-      workers_done.fetch_add(1, std::memory_order_acq_rel);
+      seen = word_gen(work.load(std::memory_order_acquire));
+      run_claims(seen, index);
+    }
+  }
+
+  void run_job(int n, void (*f)(void*, int, int), void* c) {
+    fn = f;
+    ctx = c;
+    completed.store(0, std::memory_order_relaxed);
+    gen = (gen + 1) & 0xFFFFFFu;
+    {
+      std::lock_guard<std::mutex> lock(mu);  // pairs with the predicate check in wait_for_job
+      work.store(make_word(gen, static_cast<uint32_t>(n)), std::memory_order_release);
+    }
+    cv.notify_all();
+    run_claims(gen, 0);
+    // Only chunks are waited for, never idle workers: one that is asleep or descheduled (a
+    // shared machine) costs nothing once the others have done its share.
+    for (int iter = 0; completed.load(std::memory_order_acquire) != n; ++iter) {
+      if (iter < 4096) cpu_relax();
+      else std::this_thread::yield();
     }
   }
 };
@@ -124,7 +170,7 @@ ThreadPool::ThreadPool(const ThreadPoolOptions& options) : impl_(new Impl) {
 ThreadPool::~ThreadPool() {
   {
     std::lock_guard<std::mutex> lock(impl_->mu);
-    impl_->stop = true;
+    impl_->stop.store(true, std::memory_order_release);
   }
   impl_->cv.notify_all();
   for (auto& t : impl_->workers) t.join();
@@ -153,23 +199,23 @@ void ThreadPool::run_indexed(int n, void (*fn)(void* ctx, int chunk, int thread)
     for (int i = 0; i < n; ++i) fn(ctx, i, 0);
     return;
   }
-  p.fn = fn;
-  p.ctx = ctx;
-  p.n = n;
-  p.next.store(0, std::memory_order_relaxed);
-  p.workers_done.store(0, std::memory_order_relaxed);
-  {
-    std::lock_guard<std::mutex> lock(p.mu);  // pairs with the predicate check in wait_for_job
-    p.generation.fetch_add(1, std::memory_order_acq_rel);
+  if (n <= kMaxChunksPerJob) {
+    p.run_job(n, fn, ctx);
+    return;
   }
-  p.cv.notify_all();
-  p.claim_chunks(0);
-  const int expected = static_cast<int>(p.workers.size());
-  for (int iter = 0; p.workers_done.load(std::memory_order_acquire) != expected; ++iter) {
-    // On an oversubscribed machine a descheduled worker must get the core back: yield, not spin.
-    if (iter < 4096) cpu_relax();
-    else std::this_thread::yield();
-  }
+  // More chunks than the job word can count: consecutive jobs over slices of the range.
+  struct Slice {
+    void (*fn)(void*, int, int);
+    void* ctx;
+    int base;
+  } slice{fn, ctx, 0};
+  for (; slice.base < n; slice.base += kMaxChunksPerJob)
+    p.run_job(std::min(kMaxChunksPerJob, n - slice.base),
+              [](void* c, int i, int t) {
+                auto* sl = static_cast<Slice*>(c);
+                sl->fn(sl->ctx, sl->base + i, t);
+              },
+              &slice);
 }
 
 }  // namespace osmi::kernels

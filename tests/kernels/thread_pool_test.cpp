@@ -143,3 +143,17 @@ TEST(ThreadPool, RunIndexedGivesEachThreadItsOwnIndex) {
     EXPECT_EQ(ctx.ran.load(), 200);
   }
 }
+
+TEST(ThreadPool, MoreChunksThanOneJobWordHolds) {
+  // run() splits n beyond 2^20 - 1 chunks into consecutive jobs; every index still runs once.
+  k::ThreadPool pool({2, 20});
+  const int n = (1 << 20) + 77;
+  std::atomic<long long> sum{0};
+  std::atomic<int> count{0};
+  pool.parallel_for(n, [&](int i) {
+    sum += i;
+    ++count;
+  });
+  EXPECT_EQ(count.load(), n);
+  EXPECT_EQ(sum.load(), static_cast<long long>(n) * (n - 1) / 2);
+}
