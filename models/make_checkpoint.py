@@ -1,13 +1,14 @@
 """Write a random-weight OSMI-3D checkpoint (safetensors, spec §6.3) for conversion and parity tests.
 
     /usr/bin/python3 models/make_checkpoint.py --config {paper,demo,tiny,PATH} --seed S \
-        [--dtype f32|f16|bf16] -o OUT.safetensors
+        [--dtype f32|f16|bf16] [--calib-batch N] -o OUT.safetensors
 
 Why the weights look the way they do:
 * Convs are He-scaled (std sqrt(2/fan_in), LeakyReLU), Linears std 1/sqrt(fan_in), so the transformer
   parts keep O(1) activations; norms get gamma ~ U(0.75, 1.25), beta ~ N(0, 0.1); biases ~ N(0, 0.05).
 * BatchNorm running statistics are non-trivial so that BN folding is really exercised, but they are
-  calibrated: a forward pass on four random inputs (synthetic.py, seeds seed+1 .. seed+4) measures each
+  calibrated: one forward pass on four random inputs (synthetic.py, seeds seed+1 .. seed+4; --calib-batch N
+  takes N) measures each
   BN's input channel means mu_c and the layer's mean channel variance s2, and the file stores
   running_mean = mu_c + 0.1*s*N(0,1) and running_var = s2*U(0.5, 1.5) per channel. Pure random stats (mean ~ N(0,0.1), var ~ U(0.5,1.5)) would let the
   activations grow or vanish geometrically over the 58 convs and the residual stacks; with calibration
@@ -72,14 +73,20 @@ def _init_tensor(name: str, shape, gen: torch.Generator) -> torch.Tensor:
     raise AssertionError(f"no init rule for '{name}' {list(shape)}")
 
 
-def calibration_batch(cfg: Config, seed: int) -> dict:
-    """CALIB_BATCH random inputs (seeds seed+1, seed+2, ...) stacked along the batch axis."""
-    parts = [model_kwargs(random_inputs(cfg, seed + 1 + i)) for i in range(CALIB_BATCH)]
+def calibration_batch(cfg: Config, seed: int, n: int = CALIB_BATCH) -> dict:
+    """n random inputs (seeds seed+1, seed+2, ...) stacked along the batch axis."""
+    parts = [model_kwargs(random_inputs(cfg, seed + 1 + i)) for i in range(n)]
     return {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
 
 
-def _calibrate_bn(model: OSMI3D, cfg: Config, seed: int, gen: torch.Generator) -> None:
-    """Set each BN's running stats from the statistics of its actual input, perturbed (see module doc)."""
+def _calibrate(model: OSMI3D, cfg: Config, seed: int, gen: torch.Generator, n: int = CALIB_BATCH) -> None:
+    """BN statistics and the vertex head from ONE forward pass over the calibration batch.
+
+    Each BN's running stats are set by a pre-hook from the statistics of its actual input, perturbed (see
+    the module doc), before that BN runs; an eval-mode BN then normalises with exactly those stats, so the
+    decoder output T of this same pass is the T a second forward would give, and the vertex head is
+    calibrated on it (the random stream `gen` is consumed in the same order as with two passes).
+    """
     def pre_hook(bn: nn.BatchNorm2d, args):
         x = args[0]
         mu = x.mean(dim=(0, 2, 3))
@@ -94,41 +101,42 @@ def _calibrate_bn(model: OSMI3D, cfg: Config, seed: int, gen: torch.Generator) -
     hooks = [m.register_forward_pre_hook(pre_hook) for m in model.modules() if isinstance(m, nn.BatchNorm2d)]
     try:
         with torch.no_grad():
-            model(**calibration_batch(cfg, seed))
+            _, dbg = model(**calibration_batch(cfg, seed, n), return_intermediates=True)
     finally:
         for h in hooks:
             h.remove()
+    _calibrate_vertex_head(model, cfg, dbg["T"], gen)
 
 
-def _calibrate_vertex_head(model: OSMI3D, cfg: Config, seed: int, gen: torch.Generator) -> None:
+def _calibrate_vertex_head(model: OSMI3D, cfg: Config, t: torch.Tensor, gen: torch.Generator) -> None:
     """Rescale the random vertex head so its logits have mean ~N(0, 0.3) and spread 0.8 over the queries
-    of the calibration inputs (spread measured over inputs and queries together).
+    of the calibration inputs (spread measured over inputs and queries together); `t` is the decoder
+    output T [n, N_q, d] on the calibration batch.
 
     With random weights the decoder output T is dominated by a query-independent component; projected
     as is, all 10 vertices land on one point near a corner and the §10 mask is empty. Centring on that
     component and normalising the per-query spread gives a polygon with area that moves with the input.
     """
     with torch.no_grad():
-        _, dbg = model(**calibration_batch(cfg, seed), return_intermediates=True)
-        t = dbg["T"].reshape(-1, cfg.d)                           # [CALIB_BATCH * N_q, d]
+        t = t.reshape(-1, cfg.d)                                  # [n * N_q, d]
         head = model.otvp.vertex_head
-        logits = t @ head.weight.T                                # [CALIB_BATCH * N_q, 2]
+        logits = t @ head.weight.T                                # [n * N_q, 2]
         spread = logits.std(dim=0, unbiased=False).clamp_min(1e-6)
         head.weight.mul_(VERTEX_LOGIT_SPREAD / spread[:, None])
         centre = (t.mean(dim=0) @ head.weight.T)
         head.bias.copy_(-centre + 0.3 * torch.randn(2, generator=gen))
 
 
-def build_random_state(cfg: Config, seed: int) -> dict:
-    """The full float32 state_dict of a random, BN-calibrated model (deterministic in seed)."""
+def build_random_state(cfg: Config, seed: int, calib_batch: int = CALIB_BATCH) -> dict:
+    """The full float32 state_dict of a random, BN-calibrated model (deterministic in seed and
+    calib_batch, up to the last bits of the float32 calibration pass)."""
     gen = torch.Generator().manual_seed(seed)
     meta = OSMI3D(cfg, device="meta")
     model = meta.to_empty(device="cpu").eval()
     with torch.no_grad():
         for name, t in model.state_dict().items():  # state_dict tensors alias the module's storage
             t.copy_(_init_tensor(name, tuple(t.shape), gen))
-    _calibrate_bn(model, cfg, seed, gen)
-    _calibrate_vertex_head(model, cfg, seed, gen)
+    _calibrate(model, cfg, seed, gen, calib_batch)
     return model.state_dict()
 
 
@@ -142,12 +150,17 @@ def main(argv=None) -> int:
     ap.add_argument("--config", required=True, help="paper, demo, tiny or a JSON path")
     ap.add_argument("--seed", type=int, required=True)
     ap.add_argument("--dtype", default="f32", choices=sorted(DTYPE_NAMES))
+    ap.add_argument("--calib-batch", type=int, default=CALIB_BATCH, metavar="N",
+                    help=f"calibration inputs (default {CALIB_BATCH}); fewer is faster at the paper size")
     ap.add_argument("-o", "--output", required=True)
     args = ap.parse_args(argv)
+    if args.calib_batch < 1:
+        print("make_checkpoint: --calib-batch must be >= 1", file=sys.stderr)
+        return 2
     torch.set_num_threads(1)
     try:
         cfg = load_config(args.config)
-        state = build_random_state(cfg, args.seed)
+        state = build_random_state(cfg, args.seed, args.calib_batch)
         write_checkpoint(cfg, state, args.output, DTYPE_NAMES[args.dtype])
     except (ConfigError, SafetensorsError) as exc:
         print(f"make_checkpoint: {exc}", file=sys.stderr)

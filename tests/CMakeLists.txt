@@ -24,7 +24,7 @@ else()
 endif()
 set(OSMI_TEST_DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
 
-set(osmi_test_dirs io kernels runtime converter text pipeline)
+set(osmi_test_dirs io kernels runtime converter text pipeline darknet ablation paper)
 if(TARGET osmi_image)
   list(APPEND osmi_test_dirs tools)  # CLI tests drive the osmi binary with images (OpenCV)
 endif()
