@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -150,6 +151,16 @@ void bm_eigen(benchmark::State& st, int n) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  {  // cross-check with bench/sinkhorn_bench.py, which prints POT's mean loss on the same set
+    const auto& ps = problems(10);
+    std::vector<double> s(k::sinkhorn_scratch_doubles(10, 10));
+    double sum = 0;
+    for (const auto& p : ps)
+      sum += k::sinkhorn_log_ref(10, 10, p.a.data(), p.b.data(), p.cost.data(), kReg, kIter, kTol, s.data()).cost;
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%.15f", sum / static_cast<double>(ps.size()));
+    benchmark::AddCustomContext("mean_loss_10x10_ref", buf);
+  }
   for (int n : {10, 32}) {
     const std::string sz = std::to_string(n) + "x" + std::to_string(n);
     benchmark::RegisterBenchmark(("sinkhorn_f64/" + sz + "/ref").c_str(), bm_ref, n)->Unit(benchmark::kMicrosecond);

@@ -1,6 +1,9 @@
 #include "layernorm_impl.h"
 #include "layernorm_isa.h"
 
+// The vector traits are AArch64 NEON (vdivq, vfmaq, vaddvq); on 32-bit ARM the dispatchers
+// never select these variants, so the TU is empty there.
+#if defined(__aarch64__)
 namespace osmi::kernels {
 
 void groupnorm_tokens__neon(int l, int c, int groups, const float* x, const float* gamma,
@@ -14,3 +17,4 @@ void groupnorm_nchw__neon(int c, int hw, int groups, const float* x, const float
 }
 
 }  // namespace osmi::kernels
+#endif  // __aarch64__

@@ -1,6 +1,9 @@
 #include "sinkhorn_impl.h"
 #include "sinkhorn_isa.h"
 
+// The vector traits are AArch64 NEON (vdivq, vfmaq, vaddvq); on 32-bit ARM the dispatchers
+// never select these variants, so the TU is empty there.
+#if defined(__aarch64__)
 namespace osmi::kernels {
 
 SinkhornResult sinkhorn_log_f64__neon(int n1, int n2, const double* a, const double* b,
@@ -22,3 +25,4 @@ void sinkhorn_log_batch_f64__neon(int count, int n1, int n2, const double* a, co
 }
 
 }  // namespace osmi::kernels
+#endif  // __aarch64__
