@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <new>
+#include <unistd.h>
 
 #include "convert.h"
 #include "osmi/pipeline.h"
@@ -46,7 +47,7 @@ void operator delete[](void* p, size_t, std::align_val_t) noexcept { std::free(p
 
 TEST(PipelineNoAlloc, SteadyStateAllocatesNothing) {
   const std::string dir = OSMI_TEST_DATA "/e2e_tiny/";
-  const std::string out = ::testing::TempDir() + "/osmi_pipeline_noalloc.osmi";
+  const std::string out = ::testing::TempDir() + "/osmi_pipeline_noalloc_" + std::to_string(getpid()) + ".osmi";
   osmi::convert::ConvertOptions co;
   co.weights = dir + "checkpoint.safetensors";
   co.output = out;

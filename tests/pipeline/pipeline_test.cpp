@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <unistd.h>
 
 #include "convert.h"
 #include "osmi/kernels/image_resize.h"
@@ -27,7 +28,8 @@ Fixture& tiny() {
   static Fixture f = [] {
     Fixture x;
     const std::string dir = OSMI_TEST_DATA "/e2e_tiny/";
-    const std::string out = ::testing::TempDir() + "/osmi_pipeline_tiny.osmi";
+    // Per process: ctest runs each test case as its own process, possibly in parallel.
+    const std::string out = ::testing::TempDir() + "/osmi_pipeline_tiny_" + std::to_string(getpid()) + ".osmi";
     osmi::convert::ConvertOptions co;
     co.weights = dir + "checkpoint.safetensors";
     co.output = out;
