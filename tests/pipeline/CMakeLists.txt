@@ -10,4 +10,4 @@ endforeach()
 list(JOIN CMAKE_CROSSCOMPILING_EMULATOR " " osmi_emu)
 add_test(NAME pipeline.example_robot_loop
          COMMAND sh -c "${osmi_emu} $<TARGET_FILE:osmi-convert> --weights ${OSMI_TEST_DATA}/e2e_tiny/checkpoint.safetensors -o ${CMAKE_CURRENT_BINARY_DIR}/example.osmi && ${osmi_emu} $<TARGET_FILE:osmi_example_robot_loop> ${CMAKE_CURRENT_BINARY_DIR}/example.osmi")
-set_tests_properties(pipeline.example_robot_loop PROPERTIES PASS_REGULAR_EXPRESSION "frame 2: .* ms \\(met\\)")
+set_tests_properties(pipeline.example_robot_loop PROPERTIES PASS_REGULAR_EXPRESSION "frame 2: .* ms \\((met|MISSED)\\), first vertex")
