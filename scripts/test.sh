@@ -1,7 +1,24 @@
 #!/usr/bin/env bash
-# Sets up a fresh Debian 12 machine, builds the release preset and runs the whole test suite.
+# Sets up a fresh Debian 12 machine, then builds and runs the whole test suite:
+#   host    release build, every test (PyTorch/POT parity runs live when python3-torch imports)
+#   aarch64 cross build, every test under qemu-aarch64 (NEON kernels, dispatch fallback)
+# Usage: scripts/test.sh [stage ...]   (default: host aarch64; also: armhf asan fuzz)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+stages=("$@")
+[ ${#stages[@]} -gt 0 ] || stages=(host aarch64)
 bash scripts/setup.sh
-bash scripts/build.sh release
-ctest --preset release -j "$(nproc)"
+jobs="$(nproc)"
+for s in "${stages[@]}"; do
+  start=$(date +%s)
+  echo "=== test stage: $s ==="
+  case "$s" in
+    host)    bash scripts/build.sh release && ctest --preset release -j "$jobs" ;;
+    aarch64) bash scripts/build.sh aarch64 && ctest --preset aarch64 -j "$jobs" ;;
+    armhf)   bash scripts/build.sh armhf && ctest --preset armhf -j "$jobs" ;;
+    asan)    bash scripts/build.sh asan && ctest --preset asan -j "$jobs" ;;
+    fuzz)    bash scripts/fuzz.sh "${OSMI_FUZZ_SECONDS:-30}" ;;
+    *) echo "unknown stage '$s' (host, aarch64, armhf, asan, fuzz)" >&2; exit 2 ;;
+  esac
+  echo "=== stage $s passed in $(( $(date +%s) - start )) s ==="
+done
