@@ -17,10 +17,13 @@ gtest_discover_tests(osmi_converter_tests TEST_PREFIX "converter." DISCOVERY_TIM
 
 # End to end through the runtime and the CLI binary; the live demo parity test runs the PyTorch
 # reference when Debian's python3 has torch (OSMI_HAVE_TORCH from tests/CMakeLists.txt).
+# The CLI is run through a shell, where CMake adds no cross emulator: spell it out.
+list(JOIN CMAKE_CROSSCOMPILING_EMULATOR " " osmi_convert_emu)
+string(STRIP "${osmi_convert_emu} $<TARGET_FILE:osmi-convert>" osmi_convert_cmd)
 add_executable(osmi_convert_e2e_tests ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.cpp)
 target_compile_definitions(osmi_convert_e2e_tests PRIVATE
   OSMI_SOURCE_DIR="${PROJECT_SOURCE_DIR}" OSMI_PYTHON="${OSMI_PYTHON}"
-  OSMI_CONVERT_BIN="$<TARGET_FILE:osmi-convert>")
+  OSMI_CONVERT_BIN="${osmi_convert_cmd}")
 if(OSMI_HAVE_TORCH)
   target_compile_definitions(osmi_convert_e2e_tests PRIVATE OSMI_HAVE_TORCH=1)
 endif()
