@@ -87,7 +87,9 @@ inline void flash_block(const FlashArgs& a, const float* const* qrow, float* con
   const bool first = k0 == 0;
   const int nv = a.dh / N;
   int c0 = 0;
-  for (; c0 + 4 <= nv; c0 += 4) flash_pv<T, MR, 4, KB>(p, alpha, first, kn, v + static_cast<size_t>(k0) * a.ldv, a.ldv, orow, rows, c0 * N);
+  // MR x DV accumulators must stay in registers: 4 vectors per row only for short row tiles.
+  if constexpr (MR * 4 <= 24)
+    for (; c0 + 4 <= nv; c0 += 4) flash_pv<T, MR, 4, KB>(p, alpha, first, kn, v + static_cast<size_t>(k0) * a.ldv, a.ldv, orow, rows, c0 * N);
   for (; c0 + 2 <= nv; c0 += 2) flash_pv<T, MR, 2, KB>(p, alpha, first, kn, v + static_cast<size_t>(k0) * a.ldv, a.ldv, orow, rows, c0 * N);
   for (; c0 < nv; ++c0) flash_pv<T, MR, 1, KB>(p, alpha, first, kn, v + static_cast<size_t>(k0) * a.ldv, a.ldv, orow, rows, c0 * N);
 }
