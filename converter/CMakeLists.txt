@@ -14,7 +14,8 @@ add_library(osmi_converter STATIC
   ${CMAKE_CURRENT_SOURCE_DIR}/checkpoint.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/convert.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/darknet_weights.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/model_writer.cpp)
+  ${CMAKE_CURRENT_SOURCE_DIR}/model_writer.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/weight_packing.cpp)
 target_include_directories(osmi_converter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 # osmi_runtime provides the generated schema header, format.h and write_container.
 target_link_libraries(osmi_converter PUBLIC osmi_graph osmi_safetensors osmi_runtime)

@@ -9,6 +9,7 @@
 #include "osmi/container_writer.h"
 #include "osmi/format.h"
 #include "safetensors.h"
+#include "weight_packing.h"
 
 namespace osmi::convert {
 namespace {
@@ -76,6 +77,7 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
   Status s = graph::build_osmi3d_graph(config, read_weights ? &weights : nullptr, &g);
   if (!s.ok()) return s;
   weights.clear();  // the graph holds its own (folded) copies
+  if (!(s = pack_weights(&g)).ok()) return s;
 
   GraphLifetimes lifetimes;
   ArenaPlan plan;

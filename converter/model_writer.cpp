@@ -94,7 +94,7 @@ Status serialize_model(const graph::Graph& g, const GraphLifetimes& lifetimes,
   for (size_t t = 0; t < g.tensors.size(); ++t) {
     const graph::Tensor& w = g.tensors[t];
     if (w.kind != graph::TensorKind::Weight) continue;
-    if (static_cast<int64_t>(w.data.size()) != w.numel())
+    if (w.data.size() != w.stored_floats())
       return Status(StatusCode::kInternal, "writer: weight '" + w.name + "' has no data");
     const uint64_t off = format::align_up(s.data.size(), format::kDataAlignment);
     data_offset[t] = off;
@@ -110,7 +110,8 @@ Status serialize_model(const graph::Graph& g, const GraphLifetimes& lifetimes,
     const bool weight = x.kind == graph::TensorKind::Weight;
     tensors.push_back(f::CreateTensorDirect(
         b, x.name.c_str(), f::DType::F32, static_cast<f::TensorKind>(x.kind), &x.shape,
-        weight ? data_offset[t] : arena_offset[t], x.bytes(), format::kPackingRowMajor));
+        weight ? data_offset[t] : arena_offset[t], x.bytes(),
+        weight ? x.packing : format::kPackingRowMajor));
   }
   std::vector<Offset<f::Op>> ops;
   for (const graph::Op& op : g.ops) {

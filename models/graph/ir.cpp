@@ -2,6 +2,10 @@
 
 #include <type_traits>
 
+#include "osmi/format.h"
+#include "osmi/kernels/conv.h"
+#include "osmi/kernels/gemm.h"
+
 namespace osmi::graph {
 namespace {
 
@@ -13,6 +17,15 @@ uint64_t mha_macs(uint64_t lq, uint64_t lk, uint64_t e) {
 uint64_t dim(const Tensor& t, size_t i) { return static_cast<uint64_t>(t.shape[i]); }
 
 }  // namespace
+
+uint64_t Tensor::stored_floats() const {
+  const uint64_t n = static_cast<uint64_t>(numel());
+  if (packing == format::kPackingRowMajor || shape.size() < 2) return n;
+  const uint64_t rows = static_cast<uint64_t>(shape[0]), per_row = n / rows;
+  const uint64_t tile = packing == format::kPackingGemmPanel16 ? kernels::kGemmNr
+                                                                : kernels::kConvRowTile;
+  return (rows + tile - 1) / tile * tile * per_row;
+}
 
 uint64_t op_macs(const Graph& g, const Op& op) {
   const Tensor& y = g.tensors[op.outputs[0]];

@@ -25,12 +25,17 @@ struct Tensor {
   // Weight values (float32, PyTorch row-major, BN folded). Empty for arena tensors and for
   // weights of a shapes-only graph (plan-only conversion).
   std::vector<float> data;
+  // Weight layout id (runtime/include/osmi/format.h kPacking*), set by the converter's packing
+  // pass (converter/weight_packing.h); `data` is then in that layout. `shape` stays logical.
+  uint32_t packing = 0;
   int64_t numel() const {
     int64_t n = 1;
     for (int64_t s : shape) n *= s;
     return n;
   }
-  uint64_t bytes() const { return static_cast<uint64_t>(numel()) * sizeof(float); }
+  // Floats as stored (the packed layout's size for packed weights, numel() otherwise).
+  uint64_t stored_floats() const;
+  uint64_t bytes() const { return stored_floats() * sizeof(float); }
 };
 
 struct Conv2dOpts { int kernel = 3; int stride = 1; Act act = Act::LeakyReLU; float slope = 0.1f;

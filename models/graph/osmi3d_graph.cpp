@@ -1,10 +1,13 @@
 #include "graph/osmi3d_graph.h"
 
+#include <algorithm>
 #include <cmath>
 #include <utility>
 
 #include "graph/weight_spec.h"
+#include "osmi/kernels/conv.h"
 #include "osmi/kernels/reference.h"
+#include "osmi/kernels/transformer.h"
 
 namespace osmi::graph {
 namespace {
@@ -93,7 +96,12 @@ class Builder {
     o.has_residual = residual >= 0;
     std::vector<int> inputs = {x};
     if (residual >= 0) inputs.push_back(residual);
-    op(m.path, o, inputs, {y}, {wt, bt}, stage);
+    // Im2col panels of the packed conv kernel at one thread (frozen in the arena); a Session
+    // with more threads adds the difference once at create (runtime/src/cpu_backend.cpp).
+    const kernels::Conv2dShape cs{static_cast<int>(xs[0]), static_cast<int>(xs[1]),
+                                  static_cast<int>(xs[2]), m.cout, m.k, m.stride};
+    const int s = scratch(m.path, kernels::conv2d_scratch_floats(cs, 1));
+    op(m.path, o, inputs, {y}, {wt, bt}, stage, s);
     return y;
   }
 
@@ -132,6 +140,17 @@ class Builder {
   const WeightMap* weights_;
   Status status_;
 };
+
+// Layer scratch: enough for the reference kernel and for the packed one at one thread, so the
+// same file runs on either backend (a Session with more threads tops up once at create).
+size_t encoder_scratch(int l, int e, int heads, int ff) {
+  return std::max(kernels::encoder_layer_scratch_floats(l, e, heads, ff),
+                  kernels::encoder_layer_packed_scratch_floats(l, e, heads, ff, 1));
+}
+size_t decoder_scratch(int lq, int lk, int e, int heads, int ff) {
+  return std::max(kernels::decoder_layer_scratch_floats(lq, lk, e, heads, ff),
+                  kernels::decoder_layer_packed_scratch_floats(lq, lk, e, heads, ff, 1));
+}
 
 struct Taps { int v1 = -1, v2 = -1, v3 = -1; };
 
@@ -255,8 +274,8 @@ Status build_osmi3d_graph(const ModelConfig& c, const WeightMap* weights, Graph*
   for (int l = 0; l < c.n_crs; ++l) {
     const std::string p = "sbae.cross_attn.layers." + std::to_string(l);
     std::vector<int> w = b.layer_weights(p, c.d_sbae, c.ff_sbae, true);
-    const int s = b.scratch(p, kernels::decoder_layer_scratch_floats(
-                                   static_cast<int>(L), 1, c.d_sbae, c.h_sbae, c.ff_sbae));
+    const int s = b.scratch(p, decoder_scratch(static_cast<int>(L), 1, c.d_sbae, c.h_sbae,
+                                               c.ff_sbae));
     const int y = b.activation(p, {L, c.d_sbae});
     b.op(p, DecoderLayerOpts{c.d_sbae, c.h_sbae, c.ff_sbae, ln_eps, false, false}, {x, memory},
          {y}, w, Stage::Sbae, s);
@@ -280,8 +299,7 @@ Status build_osmi3d_graph(const ModelConfig& c, const WeightMap* weights, Graph*
   for (int l = 0; l < c.n_enc; ++l) {
     const std::string p = "otvp.encoder.layers." + std::to_string(l);
     std::vector<int> w = b.layer_weights(p, c.d, c.ff, false);
-    const int s = b.scratch(p, kernels::encoder_layer_scratch_floats(static_cast<int>(L), c.d,
-                                                                     c.h, c.ff));
+    const int s = b.scratch(p, encoder_scratch(static_cast<int>(L), c.d, c.h, c.ff));
     const int y = b.activation(p, {L, c.d});
     b.op(p, EncoderLayerOpts{c.d, c.h, c.ff, ln_eps, true}, {z, pos}, {y}, w, Stage::Otvp, s);
     z = y;
@@ -292,8 +310,7 @@ Status build_osmi3d_graph(const ModelConfig& c, const WeightMap* weights, Graph*
   for (int l = 0; l < c.n_dec; ++l) {
     const std::string p = "otvp.decoder.layers." + std::to_string(l);
     std::vector<int> w = b.layer_weights(p, c.d, c.ff, true);
-    const int s = b.scratch(p, kernels::decoder_layer_scratch_floats(c.N_q, static_cast<int>(L),
-                                                                     c.d, c.h, c.ff));
+    const int s = b.scratch(p, decoder_scratch(c.N_q, static_cast<int>(L), c.d, c.h, c.ff));
     const int y = b.activation(p, {c.N_q, c.d});
     b.op(p, DecoderLayerOpts{c.d, c.h, c.ff, ln_eps, true, true}, {tq, z, query_pos, pos}, {y},
          w, Stage::Otvp, s);

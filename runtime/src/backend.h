@@ -1,30 +1,48 @@
 // Backend seam: the graph code (Model, Session) knows nothing about how ops execute. A backend
 // binds the verified op list to one arena once (prepare) and then executes it (run). The CPU
-// reference backend calls the scalar kernels; a CUDA backend implements the same interface.
+// backend (cpu_backend.cpp) calls the optimized packed kernels, or the scalar reference kernels
+// when asked to (bisecting); a CUDA backend would implement the same interface.
 #pragma once
+#include <cstddef>
 #include <memory>
+#include <utility>
+#include <vector>
 
 #include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
 #include "osmi/session.h"
 #include "osmi/status.h"
 
+namespace osmi::kernels { class ThreadPool; }
+
 namespace osmi::detail {
+
+struct BackendOptions {
+  bool reference = false;               // scalar reference kernels instead of the packed ones
+  kernels::ThreadPool* pool = nullptr;  // null: one thread (the caller's)
+};
 
 class Backend {
  public:
   virtual ~Backend() = default;
   // Resolves every tensor index to an arena/weight pointer and every op to its kernel argument
   // struct. Called once per Session; may allocate. `arena` is 64-byte aligned and at least
-  // model.arena_bytes() long, and must outlive the backend.
-  virtual Status prepare(const Model& model, unsigned char* arena) = 0;
+  // model.arena_bytes() long, and must outlive the backend; so must options.pool.
+  virtual Status prepare(const Model& model, unsigned char* arena, const BackendOptions& options) = 0;
   // Executes the prepared op list in order. Performs no heap allocation. `stats` may be null.
   virtual Status run(RunStats* stats) = 0;
+  // Memory the backend allocated at prepare, beyond the arena: scratch the kernels need at this
+  // thread count above what the file planned (bytes), and weights converted to the layout the
+  // chosen kernels read (unpacked for the reference kernels, packed for a row-major file).
+  virtual size_t extra_scratch_bytes() const = 0;
+  virtual size_t converted_weight_bytes() const = 0;
+  // Those allocations as (address, bytes), for mlock and pre-faulting.
+  virtual std::vector<std::pair<void*, size_t>> owned_regions() const = 0;
 };
 
-std::unique_ptr<Backend> make_cpu_reference_backend();
+std::unique_ptr<Backend> make_cpu_backend();
 
-// The one place that maps a Device to a backend: kCpu and kAuto give the CPU reference backend;
+// The one place that maps a Device to a backend: kCpu and kAuto give the CPU backend;
 // kCuda is kUnimplemented until a CUDA backend is compiled in (it would be added here only).
 Status make_backend(Device device, std::unique_ptr<Backend>* out);
 
@@ -37,14 +55,17 @@ inline float* arena_data(const Model& model, unsigned char* arena, int tensor) {
   const fb::Tensor& t = *model.graph().tensors()->Get(tensor);
   return reinterpret_cast<float*>(arena + t.offset());
 }
-// Op inputs may be arena tensors or Weight constants (schema).
+// Op inputs may be arena tensors or Weight constants (schema; always row-major, verified).
 inline const float* input_data(const Model& model, unsigned char* arena, int tensor) {
   const fb::Tensor& t = *model.graph().tensors()->Get(tensor);
   return t.kind() == fb::TensorKind::Weight ? weight_data(model, tensor)
                                             : arena_data(model, arena, tensor);
 }
+// Logical element count (product of the shape), also for packed weights.
 inline size_t element_count(const Model& model, int tensor) {
-  return model.graph().tensors()->Get(tensor)->size() / sizeof(float);  // F32 only (verified)
+  size_t n = 1;
+  for (int64_t d : *model.graph().tensors()->Get(tensor)->shape()) n *= static_cast<size_t>(d);
+  return n;
 }
 
 }  // namespace osmi::detail

@@ -17,6 +17,9 @@ constexpr uint64_t kMinArenaAlignment = 8;  // Sinkhorn scratch holds doubles
 constexpr uint64_t kMaxArenaAlignment = 4096;
 
 std::string tname(const fb::Tensor& t) { return "'" + t.name()->str() + "'"; }
+std::vector<int64_t> shape_of(const fb::Tensor& t) {
+  return std::vector<int64_t>(t.shape()->begin(), t.shape()->end());
+}
 
 bool is_arena(fb::TensorKind k) { return k != fb::TensorKind::Weight; }
 
@@ -39,18 +42,30 @@ Status check_tensor(const fb::Tensor& t, uint64_t data_size, const fb::MemoryPla
       return invalid(n + " has more than 2^31 elements");
     }
   }
-  const uint64_t bytes = static_cast<uint64_t>(elements) * esize;  // < 2^34, no overflow
+  uint64_t bytes = static_cast<uint64_t>(elements) * esize;  // < 2^34, no overflow
+  if (t.kind() == fb::TensorKind::Weight && t.packing() != format::kPackingRowMajor) {
+    if (t.packing() != format::kPackingGemmPanel16 && t.packing() != format::kPackingConvRowTile12) {
+      return invalid(n + " uses weight packing " + std::to_string(t.packing()) +
+                     ", which this runtime does not support");
+    }
+    if (!packed_weight_bytes(t.packing(), shape_of(t), &bytes)) {
+      return invalid(n + " has packing " + std::to_string(t.packing()) + " (" +
+                     packing_name(t.packing()) + "), which needs a shape of rank " +
+                     (t.packing() == format::kPackingConvRowTile12 ? "4" : ">= 2") +
+                     " and a packed size below 2^62 bytes; its shape is " +
+                     shape_text(shape_of(t)));
+    }
+  }
   if (t.size() != bytes) {
-    return invalid(n + " has size " + std::to_string(t.size()) + " bytes, but its shape needs " +
-                   std::to_string(bytes));
+    return invalid(n + " has size " + std::to_string(t.size()) + " bytes, but its shape" +
+                   (t.kind() == fb::TensorKind::Weight && t.packing() != 0
+                        ? std::string(" in packing ") + packing_name(t.packing())
+                        : std::string()) +
+                   " needs " + std::to_string(bytes));
   }
   uint64_t end = 0;
   const bool end_ok = !__builtin_add_overflow(t.offset(), t.size(), &end);
   if (t.kind() == fb::TensorKind::Weight) {
-    if (t.packing() != format::kPackingRowMajor) {
-      return invalid(n + " has weight packing " + std::to_string(t.packing()) +
-                     ", which this runtime does not know");
-    }
     if (t.offset() % format::kDataAlignment != 0) {
       return invalid(n + " offset " + std::to_string(t.offset()) + " is not a multiple of " +
                      std::to_string(format::kDataAlignment));
@@ -198,6 +213,38 @@ Status check_plan_overlaps(const fb::Model& m, const std::vector<Lifetime>& life
 }
 
 }  // namespace
+
+const char* packing_name(uint32_t packing) {
+  switch (packing) {
+    case format::kPackingRowMajor: return "RowMajor";
+    case format::kPackingGemmPanel16: return "GemmPanel16";
+    case format::kPackingConvRowTile12: return "ConvRowTile12";
+    default: return "unknown";
+  }
+}
+
+bool packed_weight_bytes(uint32_t packing, const std::vector<int64_t>& shape, uint64_t* bytes) {
+  uint64_t tile = 0;
+  if (packing == format::kPackingGemmPanel16 && shape.size() >= 2) tile = 16;
+  if (packing == format::kPackingConvRowTile12 && shape.size() == 4) tile = 12;
+  if (packing == format::kPackingRowMajor) tile = 1;
+  if (tile == 0 || shape.empty()) return false;
+  uint64_t per_row = 1;
+  for (size_t d = 1; d < shape.size(); ++d) {
+    if (shape[d] <= 0 || __builtin_mul_overflow(per_row, static_cast<uint64_t>(shape[d]), &per_row))
+      return false;
+  }
+  if (shape[0] <= 0) return false;
+  const uint64_t rows = static_cast<uint64_t>(shape[0]);
+  uint64_t padded = 0, v = 0;
+  if (__builtin_add_overflow(rows, tile - 1, &padded)) return false;
+  padded = padded / tile * tile;
+  if (__builtin_mul_overflow(padded, per_row, &v) || __builtin_mul_overflow(v, uint64_t{4}, &v) ||
+      v >= (uint64_t{1} << 62))
+    return false;
+  *bytes = v;
+  return true;
+}
 
 Status check_graph(const fb::Model& m, uint64_t data_size) {
   const fb::MemoryPlan* plan = m.plan();

@@ -51,6 +51,14 @@ size_t dtype_size(fb::DType dtype);
 // "[2,3,4]"
 std::string shape_text(const std::vector<int64_t>& dims);
 
+// "RowMajor", "GemmPanel16", "ConvRowTile12" (format.h kPacking*), "unknown" otherwise.
+const char* packing_name(uint32_t packing);
+// Stored bytes of an F32 weight of logical `shape` in `packing`: product(shape)*4 for RowMajor,
+// ceil(shape[0]/16)*16*product(shape[1:])*4 for GemmPanel16 (rank >= 2) and
+// ceil(shape[0]/12)*12*product(shape[1:])*4 for ConvRowTile12 (rank 4). False on an unknown
+// packing, a wrong rank, a non-positive dim or a size that overflows (>= 2^62).
+bool packed_weight_bytes(uint32_t packing, const std::vector<int64_t>& shape, uint64_t* bytes);
+
 // Scratch bytes the Sinkhorn op needs: float64 copies of both point sets, then the kernel's own.
 size_t sinkhorn_op_scratch_bytes(int n1, int n2);
 

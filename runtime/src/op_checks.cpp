@@ -1,12 +1,17 @@
 // Per-op checks against the schema comments in osmi_model.fbs: arity, tensor kinds, shapes that
 // follow from the options, and scratch size (from the kernels' own *_scratch_floats functions,
 // so the runtime never under-allocates what a kernel writes).
+#include <algorithm>
 #include <cmath>
+#include <initializer_list>
 #include <string>
 #include <vector>
 
 #include "model_checks.h"
+#include "osmi/kernels/conv.h"
+#include "osmi/kernels/gemm.h"
 #include "osmi/kernels/reference.h"
+#include "osmi/kernels/transformer.h"
 
 namespace osmi::detail {
 namespace {
@@ -83,6 +88,8 @@ class OpChecker {
   }
   std::string name(int idx) const { return "'" + m_.tensors()->Get(idx)->name()->str() + "'"; }
   fb::TensorKind kind(int idx) const { return m_.tensors()->Get(idx)->kind(); }
+  uint32_t packing(int idx) const { return m_.tensors()->Get(idx)->packing(); }
+  bool has_scratch() const { return op_.scratch() != -1; }
 
   // role: "input 0", "weight 3", "output 0"
   Status expect(const std::string& role, int idx, const Dims& want) const {
@@ -159,12 +166,65 @@ Status check_norm_weights(const OpChecker& c, size_t first, size_t count, int64_
   return Status::Ok();
 }
 
+bool any_packed(const OpChecker& c, std::initializer_list<size_t> slots) {
+  for (size_t slot : slots)
+    if (c.packing(c.w(slot)) != format::kPackingRowMajor) return true;
+  return false;
+}
+// mha_packed slices q|k|v out of the packed in_proj at 16-row panel boundaries.
+Status packed_layer_width(const OpChecker& c, int64_t e) {
+  if (e % kernels::kGemmNr != 0) {
+    return c.fail("has packed weights but d_model " + std::to_string(e) +
+                  " is not a multiple of " + std::to_string(kernels::kGemmNr) +
+                  " (the packed attention kernel needs that)");
+  }
+  return Status::Ok();
+}
+
+// Which weight layouts each op reads: the GEMM operand of Conv2d (ConvRowTile12), of Linear and
+// of the transformer layers' projections and FFN (GemmPanel16); everything else row-major, and
+// a Weight read as an op input (e.g. a query embedding) is always row-major.
+Status check_packings(const OpChecker& c) {
+  uint32_t packed_id = format::kPackingRowMajor;
+  std::vector<size_t> slots;
+  switch (c.op().options_type()) {
+    case fb::OpOptions::Conv2dOptions: packed_id = format::kPackingConvRowTile12; slots = {0}; break;
+    case fb::OpOptions::LinearOptions: packed_id = format::kPackingGemmPanel16; slots = {0}; break;
+    case fb::OpOptions::MultiHeadAttentionOptions:
+      packed_id = format::kPackingGemmPanel16; slots = {0, 2}; break;
+    case fb::OpOptions::TransformerEncoderLayerOptions:
+      packed_id = format::kPackingGemmPanel16; slots = {0, 2, 4, 6}; break;
+    case fb::OpOptions::TransformerDecoderLayerOptions:
+      packed_id = format::kPackingGemmPanel16; slots = {0, 2, 4, 6, 8, 10}; break;
+    default: break;
+  }
+  for (size_t i = 0; i < c.n_w(); ++i) {
+    const uint32_t p = c.packing(c.w(i));
+    if (p == format::kPackingRowMajor) continue;
+    bool ok = false;
+    for (size_t s : slots) ok = ok || (s == i && p == packed_id);
+    if (!ok) {
+      return c.fail("weight " + std::to_string(i) + " " + c.name(c.w(i)) + " has packing " +
+                    std::to_string(p) + " (" + packing_name(p) + "), but this op reads it as " +
+                    (std::find(slots.begin(), slots.end(), i) != slots.end()
+                         ? std::string(packing_name(packed_id)) + " or RowMajor"
+                         : std::string("RowMajor")));
+    }
+  }
+  for (size_t i = 0; i < c.n_in(); ++i) {
+    if (c.kind(c.in(i)) == fb::TensorKind::Weight && c.packing(c.in(i)) != format::kPackingRowMajor) {
+      return c.fail("input " + std::to_string(i) + " " + c.name(c.in(i)) + " is a Weight with packing " +
+                    std::to_string(c.packing(c.in(i))) + "; op inputs must be RowMajor");
+    }
+  }
+  return Status::Ok();
+}
+
 Status check_conv(const OpChecker& c, const fb::Conv2dOptions& o) {
   if (o.kernel() < 1 || o.stride() < 1) return c.fail("kernel and stride must be >= 1");
   if (!known_activation(o.activation())) return c.fail("unknown activation");
   if (!std::isfinite(o.negative_slope())) return c.fail("negative_slope is not finite");
   OSMI_RETURN_IF_ERROR(c.arity(o.has_residual() ? 2 : 1, 1, 2));
-  OSMI_RETURN_IF_ERROR(c.no_scratch());
   OSMI_RETURN_IF_ERROR(c.expect_rank("input 0", c.in(0), 3));
   OSMI_RETURN_IF_ERROR(c.expect_rank("weight 0", c.w(0), 4));
   const Dims x = c.shape(c.in(0));
@@ -175,6 +235,14 @@ Status check_conv(const OpChecker& c, const fb::Conv2dOptions& o) {
   if (x[1] + 2 * (k / 2) < k || x[2] + 2 * (k / 2) < k) return c.fail("input is smaller than the kernel");
   OSMI_RETURN_IF_ERROR(c.expect_out(0, {cout, ho, wo}));
   if (o.has_residual()) OSMI_RETURN_IF_ERROR(c.expect_in(1, {cout, ho, wo}));
+  // The reference kernel needs no scratch; a packed weight promises the packed kernel's
+  // one-thread im2col scratch in the arena (more threads: the Session adds the rest).
+  if (c.packing(c.w(0)) == format::kPackingConvRowTile12) {
+    const kernels::Conv2dShape cs{static_cast<int>(x[0]), static_cast<int>(x[1]),
+                                  static_cast<int>(x[2]), static_cast<int>(cout),
+                                  static_cast<int>(k), static_cast<int>(s)};
+    return c.scratch_floats(kernels::conv2d_scratch_floats(cs, 1));
+  }
   return Status::Ok();
 }
 
@@ -296,6 +364,7 @@ Status check_mha(const OpChecker& c, const fb::MultiHeadAttentionOptions& o) {
   if (o.has_k_pos()) OSMI_RETURN_IF_ERROR(c.expect_in(next++, {lk, e}));
   OSMI_RETURN_IF_ERROR(check_mha_weights(c, 0, e));
   OSMI_RETURN_IF_ERROR(c.expect_out(0, {lq, e}));
+  if (any_packed(c, {0, 2})) OSMI_RETURN_IF_ERROR(packed_layer_width(c, e));
   return c.scratch_floats(kernels::mha_scratch_floats(
       {static_cast<int>(lq), static_cast<int>(lk), o.embed_dim(), o.num_heads()}));
 }
@@ -313,8 +382,12 @@ Status check_encoder(const OpChecker& c, const fb::TransformerEncoderLayerOption
   OSMI_RETURN_IF_ERROR(check_ffn_weights(c, 4, e, o.dim_ff()));
   OSMI_RETURN_IF_ERROR(check_norm_weights(c, 8, 4, e));
   OSMI_RETURN_IF_ERROR(c.expect_out(0, {l, e}));
-  return c.scratch_floats(kernels::encoder_layer_scratch_floats(static_cast<int>(l), o.d_model(),
-                                                                o.nhead(), o.dim_ff()));
+  OSMI_RETURN_IF_ERROR(c.scratch_floats(kernels::encoder_layer_scratch_floats(
+      static_cast<int>(l), o.d_model(), o.nhead(), o.dim_ff())));
+  if (!any_packed(c, {0, 2, 4, 6})) return Status::Ok();
+  OSMI_RETURN_IF_ERROR(packed_layer_width(c, e));
+  return c.scratch_floats(kernels::encoder_layer_packed_scratch_floats(
+      static_cast<int>(l), o.d_model(), o.nhead(), o.dim_ff(), 1));
 }
 
 Status check_decoder(const OpChecker& c, const fb::TransformerDecoderLayerOptions& o) {
@@ -335,8 +408,12 @@ Status check_decoder(const OpChecker& c, const fb::TransformerDecoderLayerOption
   OSMI_RETURN_IF_ERROR(check_ffn_weights(c, 8, e, o.dim_ff()));
   OSMI_RETURN_IF_ERROR(check_norm_weights(c, 12, 6, e));
   OSMI_RETURN_IF_ERROR(c.expect_out(0, {lq, e}));
-  return c.scratch_floats(kernels::decoder_layer_scratch_floats(
-      static_cast<int>(lq), static_cast<int>(lk), o.d_model(), o.nhead(), o.dim_ff()));
+  OSMI_RETURN_IF_ERROR(c.scratch_floats(kernels::decoder_layer_scratch_floats(
+      static_cast<int>(lq), static_cast<int>(lk), o.d_model(), o.nhead(), o.dim_ff())));
+  if (!any_packed(c, {0, 2, 4, 6, 8, 10})) return Status::Ok();
+  OSMI_RETURN_IF_ERROR(packed_layer_width(c, e));
+  return c.scratch_floats(kernels::decoder_layer_packed_scratch_floats(
+      static_cast<int>(lq), static_cast<int>(lk), o.d_model(), o.nhead(), o.dim_ff(), 1));
 }
 
 Status check_posenc(const OpChecker& c, const fb::SinePosEnc2DOptions& o) {
@@ -432,6 +509,7 @@ Status check_op(const fb::Model& m, int index) {
   // the table; a known type with absent options is still possible.
   if (!op.options()) return c.fail("has no options table");
   OSMI_RETURN_IF_ERROR(c.check_indices());
+  OSMI_RETURN_IF_ERROR(check_packings(c));
   switch (op.options_type()) {
     case fb::OpOptions::Conv2dOptions: return check_conv(c, *op.options_as_Conv2dOptions());
     case fb::OpOptions::AvgPool2dOptions: return check_avgpool(c, *op.options_as_AvgPool2dOptions());

@@ -1,17 +1,74 @@
-// Session: one arena (owned or borrowed) + one prepared backend over a shared, verified Model.
+// Session: one arena (owned or borrowed) + one ThreadPool (threads > 1) + one prepared backend
+// over a shared, verified Model; real-time options (budget, warm-up, mlock, pre-fault, pinning).
 #include "osmi/session.h"
 
+#include <sys/mman.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <new>
 #include <string>
+#include <vector>
+
+#if defined(__x86_64__) || defined(__i386__)
+#include <xmmintrin.h>
+#endif
 
 #include "backend.h"
 #include "model_checks.h"
 #include "osmi/format.h"
+#include "osmi/kernels/thread_pool.h"
 
 namespace osmi {
+namespace {
+
+// FTZ/DAZ on the calling thread for the scope of one run; the previous mode is restored.
+class DenormalScope {
+ public:
+  explicit DenormalScope(bool on) : on_(on) {
+    if (!on_) return;
+#if defined(__x86_64__) || defined(__i386__)
+    saved_ = _mm_getcsr();
+    _mm_setcsr(saved_ | 0x8040u);  // FTZ (bit 15) | DAZ (bit 6)
+#elif defined(__aarch64__)
+    uint64_t fpcr;
+    __asm__ volatile("mrs %0, fpcr" : "=r"(fpcr));
+    saved_ = fpcr;
+    __asm__ volatile("msr fpcr, %0" ::"r"(fpcr | (uint64_t{1} << 24)));  // FZ
+#endif
+  }
+  ~DenormalScope() {
+    if (!on_) return;
+#if defined(__x86_64__) || defined(__i386__)
+    _mm_setcsr(static_cast<unsigned>(saved_));
+#elif defined(__aarch64__)
+    __asm__ volatile("msr fpcr, %0" ::"r"(saved_));
+#endif
+  }
+  DenormalScope(const DenormalScope&) = delete;
+  DenormalScope& operator=(const DenormalScope&) = delete;
+
+ private:
+  bool on_;
+  uint64_t saved_ = 0;
+};
+
+Status lock_region(const void* p, size_t bytes, const char* what) {
+  if (bytes == 0) return Status::Ok();
+  if (::mlock(p, bytes) != 0) {
+    const int err = errno;
+    return Status(StatusCode::kResourceExhausted,
+                  std::string("mlock of the ") + what + " (" + std::to_string(bytes) +
+                      " bytes) failed: " + std::strerror(err) +
+                      "; raise RLIMIT_MEMLOCK (ulimit -l) or create the session without lock_memory");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
 
 struct Session::Impl {
   const Model* model = nullptr;
@@ -19,10 +76,19 @@ struct Session::Impl {
   size_t arena_size = 0;
   size_t arena_alignment = 0;
   bool owns_arena = false;
+  bool locked_arena = false;
+  SessionOptions options;
+  std::unique_ptr<kernels::ThreadPool> pool;
   std::unique_ptr<detail::Backend> backend;
+  WarmupStats warmup;
 
   ~Impl() {
+    // Unlock what this session locked and will free (weights stay locked: see session.h).
+    if (backend && options.lock_memory)
+      for (const auto& r : backend->owned_regions()) ::munlock(r.first, r.second);
     backend.reset();
+    pool.reset();
+    if (locked_arena) ::munlock(arena, arena_size);
     if (owns_arena) ::operator delete(arena, std::align_val_t(arena_alignment));
   }
   // Tensor index of `name` if it is an arena tensor of `kind`, else -1.
@@ -42,9 +108,29 @@ Status Session::create(const Model& model, const SessionOptions& options,
     return Status(StatusCode::kInvalidArgument,
                   "threads must be >= 1, got " + std::to_string(options.threads));
   }
-  // threads > 1 is accepted: the reference backend is single-threaded and ignores it.
+  if (options.spin_us < 0) {
+    return Status(StatusCode::kInvalidArgument,
+                  "spin_us must be >= 0, got " + std::to_string(options.spin_us));
+  }
+  if (options.first_cpu < 0) {
+    return Status(StatusCode::kInvalidArgument,
+                  "first_cpu must be >= 0, got " + std::to_string(options.first_cpu));
+  }
+  if (options.warmup_runs < 0) {
+    return Status(StatusCode::kInvalidArgument,
+                  "warmup_runs must be >= 0, got " + std::to_string(options.warmup_runs));
+  }
+  if (!(options.budget_ms >= 0) || !std::isfinite(options.budget_ms)) {
+    return Status(StatusCode::kInvalidArgument, "budget_ms must be a finite number >= 0");
+  }
+  if (options.reference_kernels && options.threads > 1) {
+    return Status(StatusCode::kInvalidArgument,
+                  "reference_kernels are single-threaded; use threads = 1 (got " +
+                      std::to_string(options.threads) + ")");
+  }
   std::unique_ptr<Session> s(new Session());
   Impl& impl = *s->impl_;
+  impl.options = options;
   OSMI_RETURN_IF_ERROR(detail::make_backend(options.device, &impl.backend));
   impl.model = &model;
   const size_t need = model.arena_bytes();
@@ -73,10 +159,57 @@ Status Session::create(const Model& model, const SessionOptions& options,
     impl.owns_arena = true;
     impl.arena_size = need;
   }
-  // Defined contents: unset inputs read as zeros and the over-read pad is never garbage.
+  // Defined contents: unset inputs read as zeros and the over-read pad is never garbage. This
+  // also touches (pre-faults) every arena page.
   std::memset(impl.arena, 0, need);
-  Status st = impl.backend->prepare(model, impl.arena);
-  if (!st.ok()) return st;
+  if (options.threads > 1) {
+    kernels::ThreadPoolOptions po;
+    po.threads = options.threads;
+    po.spin_us = options.spin_us;
+    po.pin = options.pin_threads;
+    po.first_cpu = options.first_cpu;
+    impl.pool = std::make_unique<kernels::ThreadPool>(po);
+  }
+  detail::BackendOptions bo;
+  bo.reference = options.reference_kernels;
+  bo.pool = impl.pool.get();
+  OSMI_RETURN_IF_ERROR(impl.backend->prepare(model, impl.arena, bo));
+
+  if (options.prefault) {
+    // One read per page of the mapped weights (the backend's own buffers were written).
+    const unsigned char* w = model.data_section();
+    unsigned sum = 0;
+    for (size_t i = 0; i < model.data_size(); i += 4096) sum += w[i];
+    volatile unsigned sink = sum;
+    (void)sink;
+  }
+  if (options.lock_memory) {
+    OSMI_RETURN_IF_ERROR(lock_region(model.data_section(), model.data_size(), "weights"));
+    OSMI_RETURN_IF_ERROR(lock_region(impl.arena, impl.arena_size, "arena"));
+    impl.locked_arena = true;
+    for (const auto& r : impl.backend->owned_regions()) {
+      OSMI_RETURN_IF_ERROR(lock_region(r.first, r.second, "session buffers"));
+    }
+  }
+  if (options.warmup_runs > 0) {
+    std::vector<double> ms;
+    for (int i = 0; i < options.warmup_runs; ++i) {
+      RunStats rs;
+      RunOptions ro;
+      ro.budget_ms = 0;
+      OSMI_RETURN_IF_ERROR(s->run(ro, &rs));
+      ms.push_back(rs.total_ms);
+    }
+    impl.warmup.runs = options.warmup_runs;
+    impl.warmup.first_ms = ms[0];
+    if (ms.size() >= 2) {
+      std::vector<double> rest(ms.begin() + 1, ms.end());
+      std::sort(rest.begin(), rest.end());
+      const size_t n = rest.size();
+      impl.warmup.steady_ms = n % 2 ? rest[n / 2] : 0.5 * (rest[n / 2 - 1] + rest[n / 2]);
+    }
+    std::memset(impl.arena, 0, need);  // back to "unset inputs read as zeros"
+  }
   *out = std::move(s);
   return Status::Ok();
 }
@@ -118,9 +251,36 @@ const float* Session::output_data(std::string_view name, size_t* count) const {
   return detail::arena_data(*impl_->model, impl_->arena, idx);
 }
 
-Status Session::run(RunStats* stats) { return impl_->backend->run(stats); }
+Status Session::run(RunStats* stats) { return run(RunOptions{}, stats); }
+
+Status Session::run(const RunOptions& options, RunStats* stats) {
+  const double budget = options.budget_ms < 0 ? impl_->options.budget_ms : options.budget_ms;
+  if (!stats && budget <= 0) {
+    DenormalScope ftz(impl_->options.flush_denormals);
+    return impl_->backend->run(nullptr);
+  }
+  RunStats local;
+  RunStats* rs = stats ? stats : &local;
+  {
+    DenormalScope ftz(impl_->options.flush_denormals);
+    Status st = impl_->backend->run(rs);
+    if (!st.ok()) return st;
+  }
+  rs->budget_ms = budget > 0 ? budget : 0;
+  rs->deadline_met = budget <= 0 || rs->total_ms <= budget;
+  if (!rs->deadline_met && impl_->options.deadline_is_error) {
+    // 15 characters: fits the std::string small buffer, so even a miss allocates nothing.
+    return Status(StatusCode::kDeadlineExceeded, "deadline missed");
+  }
+  return Status::Ok();
+}
 
 size_t Session::arena_bytes() const { return impl_->arena_size; }
+size_t Session::extra_scratch_bytes() const { return impl_->backend->extra_scratch_bytes(); }
+size_t Session::converted_weight_bytes() const { return impl_->backend->converted_weight_bytes(); }
+int Session::threads() const { return impl_->options.threads; }
+bool Session::reference_kernels() const { return impl_->options.reference_kernels; }
+const WarmupStats& Session::warmup_stats() const { return impl_->warmup; }
 const Model& Session::model() const { return *impl_->model; }
 
 const char* stage_name(int stage) {

@@ -9,6 +9,7 @@
 #include "darknet_weights.h"
 #include "graph/osmi3d_graph.h"
 #include "osmi/format.h"
+#include "osmi/kernels/conv.h"
 #include "osmi/osmi_model_generated.h"
 #include "graph/weight_spec.h"
 #include "test_util.h"
@@ -199,7 +200,17 @@ TEST_F(DarknetTest, ConvertAppliesDarknetFileToOneEncoder) {
     graph::fold_batchnorm(cout, w.size() / cout, w.data(), get(p + ".bn.weight").data(),
                           get(p + ".bn.bias").data(), get(p + ".bn.running_mean").data(),
                           get(p + ".bn.running_var").data(), c_.bn_eps, &fw, &fb_);
-    EXPECT_EQ(folded(p + ".conv.weight"), fw) << enc;
+    // The file stores the conv weight in the packed conv kernel's layout (converter packing).
+    const fb::Tensor* ft = nullptr;
+    for (const fb::Tensor* t : *m->tensors())
+      if (t->name()->str() == p + ".conv.weight") ft = t;
+    ASSERT_NE(ft, nullptr);
+    EXPECT_EQ(ft->packing(), format::kPackingConvRowTile12);
+    const kernels::Conv2dShape cs{static_cast<int>(ft->shape()->Get(1)), 1, 1, cout,
+                                  static_cast<int>(ft->shape()->Get(2)), 1};
+    std::vector<float> packed(kernels::conv_weight_floats(cs));
+    kernels::pack_conv_weight(cs, fw.data(), packed.data());
+    EXPECT_EQ(folded(p + ".conv.weight"), packed) << enc;
     EXPECT_EQ(folded(p + ".conv.bias"), fb_) << enc;
   }
 

@@ -1,5 +1,6 @@
 // Graph builder: BN folding against an unfolded double computation, and the §4 structure
 // (residual wiring, taps, fusion concat order, SBAE/OTVP wiring, scratch sizes).
+#include <algorithm>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -9,6 +10,7 @@
 #include "graph/osmi3d_graph.h"
 #include "graph/weight_spec.h"
 #include "osmi/kernels/reference.h"
+#include "osmi/kernels/transformer.h"
 #include "test_util.h"
 
 namespace osmi::graph {
@@ -185,8 +187,10 @@ TEST_F(GraphStructure, LanguageSideAndSbae) {
   const auto& o = std::get<DecoderLayerOpts>(l0.options);
   EXPECT_FALSE(o.has_query_pos || o.has_memory_pos);
   ASSERT_GE(l0.scratch, 0);
+  // Scratch serves the reference layer and the packed one at one thread (cpu_backend.cpp).
   EXPECT_EQ(static_cast<size_t>(g_.tensors[l0.scratch].numel()),
-            kernels::decoder_layer_scratch_floats(16, 1, 256, 8, 128));
+            std::max(kernels::decoder_layer_scratch_floats(16, 1, 256, 8, 128),
+                     kernels::decoder_layer_packed_scratch_floats(16, 1, 256, 8, 128, 1)));
   EXPECT_EQ(op("sbae.cross_attn.layers.1").inputs[0], t("sbae.cross_attn.layers.0"));
 }
 
@@ -208,9 +212,11 @@ TEST_F(GraphStructure, Otvp) {
   EXPECT_EQ(op("otvp.decoder.layers.2").inputs[0], t("otvp.decoder.layers.1"));
   EXPECT_EQ(op("otvp.decoder.norm").inputs[0], t("otvp.decoder.layers.2"));
   EXPECT_EQ(static_cast<size_t>(g_.tensors[op("otvp.encoder.layers.1").scratch].numel()),
-            kernels::encoder_layer_scratch_floats(16, 64, 8, 128));
+            std::max(kernels::encoder_layer_scratch_floats(16, 64, 8, 128),
+                     kernels::encoder_layer_packed_scratch_floats(16, 64, 8, 128, 1)));
   EXPECT_EQ(static_cast<size_t>(g_.tensors[op("otvp.decoder.layers.1").scratch].numel()),
-            kernels::decoder_layer_scratch_floats(10, 16, 64, 8, 128));
+            std::max(kernels::decoder_layer_scratch_floats(10, 16, 64, 8, 128),
+                     kernels::decoder_layer_packed_scratch_floats(10, 16, 64, 8, 128, 1)));
 }
 
 // Every op reads only tensors defined earlier (inputs, weights or previous outputs).

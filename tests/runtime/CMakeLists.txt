@@ -34,3 +34,9 @@ gtest_discover_tests(osmi_runtime_loader_tests TEST_PREFIX "runtime.")
 add_executable(osmi_runtime_no_alloc_tests no_alloc_test.cpp)
 target_link_libraries(osmi_runtime_no_alloc_tests PRIVATE osmi_test_graph_builder GTest::gtest GTest::gtest_main)
 gtest_discover_tests(osmi_runtime_no_alloc_tests TEST_PREFIX "runtime.")
+
+# Optimized (packed SIMD, threaded) backend vs reference mode; packing verification; real-time
+# session options (budget/deadline, warm-up, mlock, pinning).
+add_executable(osmi_runtime_optimized_tests optimized_backend_test.cpp)
+target_link_libraries(osmi_runtime_optimized_tests PRIVATE osmi_test_graph_builder GTest::gtest GTest::gtest_main)
+gtest_discover_tests(osmi_runtime_optimized_tests TEST_PREFIX "runtime.")

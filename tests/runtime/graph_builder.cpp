@@ -1,11 +1,16 @@
 #include "graph_builder.h"
 
+#include <algorithm>
 #include <cstdlib>
 #include <cstring>
 
 #include "osmi/container_writer.h"
 #include "osmi/format.h"
+#include "osmi/kernels/attention.h"
+#include "osmi/kernels/conv.h"
+#include "osmi/kernels/gemm.h"
 #include "osmi/kernels/reference.h"
+#include "osmi/kernels/transformer.h"
 
 namespace osmi::test {
 
@@ -79,6 +84,7 @@ int GraphBuilder::conv2d(const std::string& name, int x, int cout, int k, int st
   op.outputs = {y};
   op.weights = {w, b};
   op.stage = fb::Stage::DarknetImg;
+  op.stride = stride;
   add_op(std::move(op));
   return y;
 }
@@ -198,6 +204,7 @@ int GraphBuilder::mha(const std::string& name, int q, int kv, int heads, int q_p
   op.scratch = scratch(name + ".scratch",
                        4 * kernels::mha_scratch_floats({int(lq), int(lk), int(e), heads}));
   op.stage = fb::Stage::Sbae;
+  op.heads = heads;
   const int y = op.outputs[0];
   add_op(std::move(op));
   return y;
@@ -219,6 +226,7 @@ int GraphBuilder::encoder(const std::string& name, int x, int heads, int ff, int
   op.scratch = scratch(name + ".scratch",
                        4 * kernels::encoder_layer_scratch_floats(int(l), int(e), heads, ff));
   op.stage = fb::Stage::Otvp;
+  op.heads = heads;
   const int y = op.outputs[0];
   add_op(std::move(op));
   return y;
@@ -243,6 +251,7 @@ int GraphBuilder::decoder(const std::string& name, int tgt, int mem, int heads, 
   op.scratch = scratch(name + ".scratch", 4 * kernels::decoder_layer_scratch_floats(
                                                   int(lq), int(lk), int(e), heads, ff));
   op.stage = fb::Stage::Sbae;
+  op.heads = heads;
   const int y = op.outputs[0];
   add_op(std::move(op));
   return y;
@@ -308,10 +317,84 @@ int GraphBuilder::sinkhorn(const std::string& name, int src, int dst, double reg
   return y;
 }
 
+void GraphBuilder::pack_weights() {
+  auto pack = [&](int t, uint32_t packing) {
+    TensorSpec& w = tensors[t];
+    if (w.packing == packing) return;
+    const int rows = static_cast<int>(w.shape[0]);
+    const int per_row = static_cast<int>(w.elements() / w.shape[0]);
+    std::vector<float> p;
+    if (packing == format::kPackingGemmPanel16) {
+      p.resize(kernels::packed_weight_floats(rows, per_row));
+      kernels::pack_weight_nk(rows, per_row, w.values.data(), p.data());
+    } else {
+      const kernels::Conv2dShape cs{static_cast<int>(w.shape[1]), 1, 1, rows,
+                                    static_cast<int>(w.shape[2]), 1};
+      p.resize(kernels::conv_weight_floats(cs));
+      kernels::pack_conv_weight(cs, w.values.data(), p.data());
+    }
+    w.values = std::move(p);
+    w.packing = packing;
+    w.size_override = static_cast<int64_t>(w.values.size() * 4);
+  };
+  auto grow_scratch = [&](OpSpec& op, size_t floats) {
+    if (op.scratch < 0) {
+      op.scratch = scratch(op.name + ".scratch", floats * 4);
+      return;
+    }
+    TensorSpec& s = tensors[op.scratch];
+    s.shape[0] = std::max<int64_t>(s.shape[0], static_cast<int64_t>(floats));
+  };
+  for (OpSpec& op : ops) {
+    const int x0 = op.inputs.empty() ? -1 : op.inputs[0];
+    switch (op.type) {
+      case fb::OpOptions::Conv2dOptions: {
+        const auto& ws = tensors[op.weights[0]].shape;
+        const auto& xs = tensors[x0].shape;
+        const kernels::Conv2dShape cs{int(xs[0]), int(xs[1]), int(xs[2]), int(ws[0]), int(ws[2]),
+                                      op.stride};
+        pack(op.weights[0], format::kPackingConvRowTile12);
+        grow_scratch(op, kernels::conv2d_scratch_floats(cs, 1));
+        break;
+      }
+      case fb::OpOptions::LinearOptions:
+        pack(op.weights[0], format::kPackingGemmPanel16);
+        break;
+      case fb::OpOptions::MultiHeadAttentionOptions: {
+        const int e = int(tensors[x0].shape[1]);
+        if (e % kernels::kGemmNr) break;
+        for (int i : {0, 2}) pack(op.weights[i], format::kPackingGemmPanel16);
+        break;
+      }
+      case fb::OpOptions::TransformerEncoderLayerOptions: {
+        const int l = int(tensors[x0].shape[0]), e = int(tensors[x0].shape[1]);
+        const int ff = int(tensors[op.weights[4]].shape[0]);
+        if (e % kernels::kGemmNr) break;
+        for (int i : {0, 2, 4, 6}) pack(op.weights[i], format::kPackingGemmPanel16);
+        grow_scratch(op, kernels::encoder_layer_packed_scratch_floats(l, e, op.heads, ff, 1));
+        break;
+      }
+      case fb::OpOptions::TransformerDecoderLayerOptions: {
+        const int lq = int(tensors[x0].shape[0]), e = int(tensors[x0].shape[1]);
+        const int lk = int(tensors[op.inputs[1]].shape[0]);
+        const int ff = int(tensors[op.weights[8]].shape[0]);
+        if (e % kernels::kGemmNr) break;
+        for (int i : {0, 2, 4, 6, 8, 10}) pack(op.weights[i], format::kPackingGemmPanel16);
+        grow_scratch(op, kernels::decoder_layer_packed_scratch_floats(lq, lk, e, op.heads, ff, 1));
+        break;
+      }
+      default: break;
+    }
+  }
+}
+
 void GraphBuilder::plan() {
   uint64_t data = 0, arena = 0;
   for (TensorSpec& t : tensors) {
-    const uint64_t bytes = t.elements() * 4;
+    uint64_t bytes = t.elements() * 4;
+    if (t.kind == fb::TensorKind::Weight && t.size_override > int64_t(bytes) &&
+        t.values.size() * 4 == uint64_t(t.size_override))
+      bytes = uint64_t(t.size_override);  // packed weight (pack_weights)
     if (t.kind == fb::TensorKind::Weight) {
       t.offset = data;
       data = format::align_up(data + bytes, 64);

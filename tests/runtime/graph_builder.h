@@ -41,6 +41,8 @@ struct OpSpec {
   std::vector<int32_t> inputs, outputs, weights;
   int32_t scratch = -1;
   fb::Stage stage = fb::Stage::Other;
+  int heads = 0;   // MHA / transformer layers: for pack_weights' scratch sizing
+  int stride = 1;  // Conv2d: likewise
 };
 
 class GraphBuilder {
@@ -76,6 +78,12 @@ class GraphBuilder {
   int posenc(const std::string& name, int h, int w, int feats);
   int max_over_axis(const std::string& name, int x, int axis);
   int sinkhorn(const std::string& name, int src, int dst, double reg);
+
+  // Rewrites the GEMM operands into the packed kernels' layouts as osmi-convert does (Conv2d
+  // weight 0 -> ConvRowTile12, Linear weight 0 and the MHA / layer projections and FFN weights
+  // -> GemmPanel16 when the width is a multiple of 16), with the packed sizes, and grows or adds
+  // scratch to the packed kernels' one-thread need. Call before plan()/finish().
+  void pack_weights();
 
   // Offsets: weights packed at 64-byte multiples; arena tensors each get their own region (no
   // reuse), which is always a valid plan. Tests may edit offsets afterwards.

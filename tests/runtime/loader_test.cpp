@@ -285,7 +285,7 @@ TEST(Loader, TensorTableErrors) {
 
   g = chain_builder();
   g.tensors[tensor(g, "conv1.bias")].packing = 7;
-  expect_rejected(g, "tensor 'conv1.bias' has weight packing 7, which this runtime does not know");
+  expect_rejected(g, "tensor 'conv1.bias' uses weight packing 7, which this runtime does not support");
 
   g = chain_builder();
   g.tensors[tensor(g, "conv1.bias")].shape = {4, 0};

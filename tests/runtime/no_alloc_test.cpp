@@ -109,7 +109,7 @@ long count_allocations(const std::function<void()>& body) {
 }
 
 // Every op type of the schema, so every kernel is covered by the guarantee.
-std::vector<uint8_t> all_ops_model() {
+std::vector<uint8_t> all_ops_model(bool packed) {
   GraphBuilder g(21);
   const int img = g.input("img", {3, 8, 8});
   const int c1 = g.conv2d("conv1", img, 8, 3, 2, fb::Activation::LeakyReLU);   // [8,4,4]
@@ -140,6 +140,7 @@ std::vector<uint8_t> all_ops_model() {
   g.mark_output(mx);
   g.mark_output(ot);
   g.mark_output(cat);
+  if (packed) g.pack_weights();
   return g.finish();
 }
 
@@ -156,32 +157,54 @@ TEST(NoAllocation, CounterSeesAllocations) {
   EXPECT_GE(n, 3);
 }
 
+// Reference kernels, the optimized kernels at 1/2/3 threads (pool workers count too: the
+// replaced allocator is process-wide), on the row-major and the pre-packed file, and a run that
+// misses its budget with deadline_is_error (the error Status must not allocate either).
 TEST(NoAllocation, TwoHundredRunsAllocateNothing) {
 #if !OSMI_COUNT_ALLOCATIONS
   GTEST_SKIP() << "allocation counting is disabled under sanitizers";
 #endif
-  LoadedImage li = load_image(all_ops_model());
-  ASSERT_TRUE(li.status.ok()) << li.status.message();
-  std::unique_ptr<Session> s;
-  ASSERT_TRUE(Session::create(*li.model, {}, &s).ok());
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<float> u(-1, 1);
-  for (const char* name : {"img", "lang", "gt"}) {
-    size_t n = 0;
-    float* p = s->input_data(name, &n);
-    ASSERT_NE(p, nullptr) << name;
-    for (size_t i = 0; i < n; ++i) p[i] = u(rng);
+  struct Case { const char* what; bool packed_file; bool reference; int threads; bool miss; };
+  const Case cases[] = {{"reference", false, true, 1, false},
+                        {"optimized, 1 thread", false, false, 1, false},
+                        {"optimized, 2 threads", false, false, 2, false},
+                        {"optimized, packed file, 2 threads", true, false, 2, false},
+                        {"optimized, packed file, 3 threads", true, false, 3, false},
+                        {"optimized, 2 threads, missed deadline as error", true, false, 2, true}};
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.what);
+    LoadedImage li = load_image(all_ops_model(c.packed_file));
+    ASSERT_TRUE(li.status.ok()) << li.status.message();
+    std::unique_ptr<Session> s;
+    SessionOptions o;
+    o.reference_kernels = c.reference;
+    o.threads = c.threads;
+    o.deadline_is_error = c.miss;
+    o.budget_ms = c.miss ? 1e-9 : 0;
+    ASSERT_TRUE(Session::create(*li.model, o, &s).ok());
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(-1, 1);
+    for (const char* name : {"img", "lang", "gt"}) {
+      size_t n = 0;
+      float* p = s->input_data(name, &n);
+      ASSERT_NE(p, nullptr) << name;
+      for (size_t i = 0; i < n; ++i) p[i] = u(rng);
+    }
+    (void)s->run();  // warm-up
+    RunStats stats;
+    int failed = 0;
+    const StatusCode want = c.miss ? StatusCode::kDeadlineExceeded : StatusCode::kOk;
+    RunOptions ro;
+    ro.budget_ms = c.miss ? 1e-9 : 0;
+    const long n = count_allocations([&] {
+      for (int i = 0; i < 100; ++i) failed += s->run().code() != want;
+      for (int i = 0; i < 100; ++i) failed += s->run(ro, &stats).code() != want;
+    });
+    EXPECT_EQ(failed, 0);
+    EXPECT_EQ(n, 0) << "Session::run allocated " << n << " times in 200 runs";
+    EXPECT_GT(stats.total_ms, 0);
+    EXPECT_EQ(stats.deadline_met, !c.miss);
   }
-  ASSERT_TRUE(s->run().ok());  // warm-up
-  RunStats stats;
-  bool all_ok = true;
-  const long n = count_allocations([&] {
-    for (int i = 0; i < 100; ++i) all_ok &= s->run().ok();
-    for (int i = 0; i < 100; ++i) all_ok &= s->run(&stats).ok();
-  });
-  EXPECT_TRUE(all_ok);
-  EXPECT_EQ(n, 0) << "Session::run allocated " << n << " times in 200 runs";
-  EXPECT_GT(stats.total_ms, 0);
 }
 
 }  // namespace

@@ -1,6 +1,8 @@
-// Session execution: models built with GraphBuilder run through the CPU reference backend and
-// are compared with direct calls of the same reference kernels on the same weights. The runtime
-// adds no arithmetic of its own, so the expected tolerance is zero (bit-identical).
+// Session execution: models built with GraphBuilder run through the CPU backend in reference mode
+// (SessionOptions::reference_kernels) and are compared with direct calls of the same reference
+// kernels on the same weights. The runtime adds no arithmetic of its own, so the expected
+// tolerance is zero (bit-identical). The optimized (default) mode is compared with reference
+// mode in optimized_backend_test.cpp.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -27,7 +29,13 @@ std::vector<float> random_vec(size_t n, uint32_t seed, float scale = 1.0f) {
   return v;
 }
 
-std::unique_ptr<Session> make_session(const Model& m, SessionOptions opts = {}) {
+SessionOptions reference_options() {
+  SessionOptions o;
+  o.reference_kernels = true;
+  return o;
+}
+
+std::unique_ptr<Session> make_session(const Model& m, SessionOptions opts = reference_options()) {
   std::unique_ptr<Session> s;
   const Status st = Session::create(m, opts, &s);
   EXPECT_TRUE(st.ok()) << st.message();
@@ -269,7 +277,7 @@ TEST(Session, CallerArenaTooSmallMisalignedAndExact) {
   EXPECT_EQ(need % 64, 0u);
   EXPECT_GE(need, chain.g.arena_bytes + 64);  // plan + over-read pad
   void* buf = std::aligned_alloc(64, need + 64);
-  SessionOptions o;
+  SessionOptions o = reference_options();
   o.arena = buf;
   o.arena_size = need - 1;
   std::unique_ptr<Session> s;
@@ -311,8 +319,23 @@ TEST(Session, OptionsValidation) {
   Status st = Session::create(*li.model, o, &s);
   EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(st.message(), "threads must be >= 1, got 0");
-  o.threads = 4;  // accepted; the reference backend is single-threaded
+  o.threads = 4;
   EXPECT_TRUE(Session::create(*li.model, o, &s).ok());
+  o.reference_kernels = true;  // the reference kernels are single-threaded
+  st = Session::create(*li.model, o, &s);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(st.message(), "reference_kernels are single-threaded; use threads = 1 (got 4)");
+  o.reference_kernels = false;
+  o.threads = 1;
+  o.spin_us = -1;
+  EXPECT_EQ(Session::create(*li.model, o, &s).message(), "spin_us must be >= 0, got -1");
+  o.spin_us = 0;
+  o.warmup_runs = -2;
+  EXPECT_EQ(Session::create(*li.model, o, &s).message(), "warmup_runs must be >= 0, got -2");
+  o.warmup_runs = 0;
+  o.budget_ms = -1;
+  EXPECT_EQ(Session::create(*li.model, o, &s).message(), "budget_ms must be a finite number >= 0");
+  o.budget_ms = 0;
   o.device = Device::kCuda;
   st = Session::create(*li.model, o, &s);
   EXPECT_EQ(st.code(), StatusCode::kUnimplemented);

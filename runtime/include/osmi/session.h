@@ -2,6 +2,13 @@
 // frozen memory plan, binds inputs/outputs by name and runs the op list. Session::run performs
 // no heap allocation. A Session is not thread-safe; use one Session per thread (they may share a
 // Model).
+//
+// Memory: the arena (Model::arena_bytes(), planned by the converter with each op's scratch sized
+// for one thread) plus, allocated once at create and reported by extra_scratch_bytes() /
+// converted_weight_bytes(): the scratch the packed kernels need beyond that plan at threads > 1
+// (they keep one slice per thread) and, when a weight's stored layout is not the one the chosen
+// kernels read, a converted copy (reference_kernels on a packed file: unpacked; a row-major file
+// on the optimized kernels: packed). Nothing is allocated after create.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -21,7 +28,41 @@ struct SessionOptions {
   // Model::arena_bytes(); else create() fails with "need N bytes, have M". Null: Session owns one.
   void* arena = nullptr;
   size_t arena_size = 0;
+  // Threads of the Session's pool, the caller included; 1 = no pool, run() stays on the caller.
   int threads = 1;
+  // Scalar reference kernels for every op, single-threaded (bisecting a numerical difference);
+  // packed weights are unpacked once at create. Default: the optimized packed SIMD kernels.
+  bool reference_kernels = false;
+  // Worker threads busy-wait this long for the next job, then block (no idle burn); 0 = block
+  // at once (lowest CPU use, a wake-up latency per parallel region).
+  int spin_us = 50;
+  // Pin the pool's worker i to CPU first_cpu + i (kernels ThreadPoolOptions); the calling
+  // thread is not touched (pin it yourself, e.g. to first_cpu).
+  bool pin_threads = false;
+  int first_cpu = 0;
+  // Flush denormals to zero (FTZ/DAZ) on the calling thread while run() executes (the previous
+  // mode is restored after); workers always flush. Off: results on the caller's chunks may
+  // differ from the workers' where denormals occur.
+  bool flush_denormals = true;
+  // mlock the weights, the arena and every session-owned buffer at create; failure is an error
+  // naming RLIMIT_MEMLOCK. Weights stay locked for the process's life (locks do not nest and a
+  // Model may be shared by several Sessions).
+  bool lock_memory = false;
+  // Touch every page of the mapped weights at create, so the first run takes no page faults
+  // (the arena and session buffers are always written at create).
+  bool prefault = false;
+  // Runs at create on the zeroed arena (the arena is zeroed again afterwards); warmup_stats()
+  // reports the first run and the steady-state (median of the rest) latency.
+  int warmup_runs = 0;
+  // Default budget of run(stats) in ms (0: none); RunOptions::budget_ms overrides it per run.
+  double budget_ms = 0;
+  // A run over its budget returns kDeadlineExceeded ("deadline missed"; the numbers are in
+  // RunStats) instead of only clearing RunStats::deadline_met. Outputs are still written.
+  bool deadline_is_error = false;
+};
+
+struct RunOptions {
+  double budget_ms = -1;  // < 0: SessionOptions::budget_ms; 0: no budget; > 0: budget in ms
 };
 
 // Per-stage wall times of one run, in milliseconds, indexed by fb::Stage.
@@ -29,6 +70,14 @@ inline constexpr int kNumStages = 7;
 struct RunStats {
   double total_ms = 0;
   double stage_ms[kNumStages] = {};
+  double budget_ms = 0;      // the budget this run was held to (0: none)
+  bool deadline_met = true;  // total_ms <= budget_ms, or no budget
+};
+
+struct WarmupStats {
+  int runs = 0;
+  double first_ms = 0;   // the first run (cold caches, first page touches)
+  double steady_ms = 0;  // median of runs 2..N (0 when runs < 2)
 };
 
 class Session {
@@ -47,8 +96,15 @@ class Session {
   const float* output_data(std::string_view name, size_t* count) const;
 
   Status run(RunStats* stats = nullptr);
+  Status run(const RunOptions& options, RunStats* stats = nullptr);
 
   size_t arena_bytes() const;
+  // Session-owned memory beyond the arena (see the top of this file).
+  size_t extra_scratch_bytes() const;
+  size_t converted_weight_bytes() const;
+  int threads() const;
+  bool reference_kernels() const;
+  const WarmupStats& warmup_stats() const;
   const Model& model() const;
 
  private:

@@ -1,0 +1,23 @@
+// Weight packing pass of osmi-convert: rewrites the weights that the optimized CPU kernels read
+// pre-packed into their layouts (runtime/include/osmi/format.h), after BN folding and before the
+// memory plan. Tensor.shape stays the logical PyTorch shape; Tensor.packing records the layout
+// and Tensor.data / bytes() become the packed contents / size.
+//   Conv2d weight 0                      -> kPackingConvRowTile12 (kernels::pack_conv_weight)
+//   Linear weight 0                      -> kPackingGemmPanel16   (kernels::pack_weight_nk)
+//   encoder/decoder in_proj / out_proj / linear1 / linear2 weights
+//                                        -> kPackingGemmPanel16, only when d_model % 16 == 0
+//                                           (mha_packed slices q|k|v at 16-row panel
+//                                           boundaries); otherwise they stay row-major and the
+//                                           runtime runs that layer on the reference kernel.
+// Biases, norms and weights used as op inputs stay row-major.
+#pragma once
+#include "graph/ir.h"
+#include "osmi/status.h"
+
+namespace osmi::convert {
+
+// Works on shapes-only graphs too (sets packing so sizes and the plan are those of the file).
+// A weight claimed by two ops in different layouts is an error naming it.
+Status pack_weights(graph::Graph* g);
+
+}  // namespace osmi::convert

@@ -1,0 +1,582 @@
+// CPU backend. prepare() turns each verified op into a step holding its kernel's complete
+// argument list (pointers into the arena, the mapped weights and any session-owned buffers), so
+// run() is a loop of std::visit calls: no lookups, no allocation.
+//
+// Optimized mode (default): Conv2d, Linear, LayerNorm, GroupNorm, MHA and the transformer layers
+// run on the packed SIMD kernels (kernels/gemm.h, conv.h, attention.h, transformer.h, norm.h)
+// over the Session's ThreadPool; the small remaining ops (pooling, concat, layout, positional
+// encoding, sigmoid, max, fill, Sinkhorn) on the reference kernels. Weights stored in the layout
+// a kernel reads (Tensor.packing) are used in place from the mapping; a row-major weight that a
+// packed kernel reads is packed once here into session-owned memory (a file converted before
+// packing existed, or a test model). An MHA / transformer layer whose width is not a multiple of
+// 16 cannot use mha_packed (panel slicing) and runs on the reference kernel.
+// Reference mode (SessionOptions::reference_kernels): every op on the scalar reference kernels,
+// single-threaded; packed weights are unpacked once here into session-owned memory.
+//
+// Scratch: the file plans each op's scratch for the reference kernel and the packed one at one
+// thread. Where an op needs more at the Session's thread count (the packed kernels keep one
+// slice per thread), or needs scratch the file has none for (GroupNorm tokens), the op uses one
+// session-owned buffer sized for the largest such need, allocated here; ops run one at a time,
+// so they share it.
+#include <algorithm>
+#include <chrono>
+#include <cstring>
+#include <map>
+#include <new>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include "backend.h"
+#include "model_checks.h"
+#include "osmi/format.h"
+#include "osmi/kernels/attention.h"
+#include "osmi/kernels/conv.h"
+#include "osmi/kernels/gemm.h"
+#include "osmi/kernels/norm.h"
+#include "osmi/kernels/reference.h"
+#include "osmi/kernels/thread_pool.h"
+#include "osmi/kernels/transformer.h"
+
+namespace osmi::detail {
+namespace {
+
+namespace k = osmi::kernels;
+using k::ThreadPool;
+
+// ---- reference steps ----
+struct ConvStep { k::Conv2dShape s; const float *x, *w, *b, *res; k::Act act; float slope; float* y; };
+struct AvgPoolStep { int c, h, w; const float* x; float* y; };
+struct ConcatStep { std::vector<const float*> xs; std::vector<size_t> inner; size_t outer; float* y; };
+struct ToTokensStep { int c, hw; const float* x; float* y; };
+struct LinearStep { int m, kk, n; const float *x, *w, *b, *res; k::Act act; float slope; float* y; };
+struct LayerNormStep { int m, n; const float *x, *res, *gamma, *beta; float eps; float* y; };
+struct GroupNormStep { bool tokens; int rows, cols, groups; const float *x, *gamma, *beta; float eps; float* y; };
+struct MhaStep { k::MhaShape s; k::MhaWeights w; const float *q, *qpos, *kv, *kpos; float *out, *scratch; };
+struct EncoderStep { int l, e, heads, ff; float eps; k::EncoderLayerWeights w; const float *x, *pos; float *y, *scratch; };
+struct DecoderStep { int lq, lk, e, heads, ff; float eps; k::DecoderLayerWeights w; const float *tgt, *mem, *qpos, *mpos; float *y, *scratch; };
+struct PosEncStep { int h, w, feats; float temperature, scale, eps; float* p; };
+struct SigmoidStep { size_t n; const float* x; float* y; };
+struct MaxStep { int rows, cols, axis; const float* x; float* y; };
+struct FillStep { size_t n; float value; float* y; };
+struct SinkhornStep { int n1, n2; const float *src, *dst; double reg; int max_iter; double tol; double* scratch; float* cost; };
+// ---- optimized steps (pool from the backend) ----
+struct PConvStep { k::Conv2dShape s; const float *x, *w, *b, *res; k::Act act; float slope; float *y, *scratch; };
+struct PLinearStep { int m, n, kk; const float *x, *w; k::GemmEpilogue ep; float* y; };
+struct PLayerNormStep { int m, n; const float *x, *res, *gamma, *beta; float eps; float* y; };
+struct PGroupNormStep { bool tokens; int rows, cols, groups; const float *x, *gamma, *beta; float eps; float *y, *scratch; };
+struct PMhaStep { k::MhaShape s; k::MhaPackedWeights w; const float *q, *qpos, *kv, *kpos; float *out, *scratch; };
+struct PEncoderStep { int l, e, heads, ff; float eps; k::EncoderLayerPacked w; const float *x, *pos; float *y, *scratch; };
+struct PDecoderStep { int lq, lk, e, heads, ff; float eps; k::DecoderLayerPacked w; const float *tgt, *mem, *qpos, *mpos; float *y, *scratch; };
+
+using StepArgs = std::variant<ConvStep, AvgPoolStep, ConcatStep, ToTokensStep, LinearStep,
+                              LayerNormStep, GroupNormStep, MhaStep, EncoderStep, DecoderStep,
+                              PosEncStep, SigmoidStep, MaxStep, FillStep, SinkhornStep,
+                              PConvStep, PLinearStep, PLayerNormStep, PGroupNormStep, PMhaStep,
+                              PEncoderStep, PDecoderStep>;
+struct Step {
+  StepArgs args;
+  int stage;
+  bool extra_scratch;  // scratch is the shared session-owned buffer (patched after binding)
+};
+
+void execute(const ConvStep& a, ThreadPool*) { k::conv2d_ref(a.s, a.x, a.w, a.b, a.res, a.act, a.slope, a.y); }
+void execute(const AvgPoolStep& a, ThreadPool*) { k::avgpool2x2_ref(a.c, a.h, a.w, a.x, a.y); }
+void execute(const ConcatStep& a, ThreadPool*) {
+  k::concat_ref(static_cast<int>(a.xs.size()), a.xs.data(), a.inner.data(), a.outer, a.y);
+}
+void execute(const ToTokensStep& a, ThreadPool*) { k::nchw_to_tokens_ref(a.c, a.hw, a.x, a.y); }
+void execute(const LinearStep& a, ThreadPool*) { k::linear_ref(a.m, a.kk, a.n, a.x, a.w, a.b, a.res, a.act, a.slope, a.y); }
+void execute(const LayerNormStep& a, ThreadPool*) { k::layernorm_ref(a.m, a.n, a.x, a.res, a.gamma, a.beta, a.eps, a.y); }
+void execute(const GroupNormStep& a, ThreadPool*) {
+  if (a.tokens) k::groupnorm_tokens_ref(a.rows, a.cols, a.groups, a.x, a.gamma, a.beta, a.eps, a.y);
+  else k::groupnorm_nchw_ref(a.rows, a.cols, a.groups, a.x, a.gamma, a.beta, a.eps, a.y);
+}
+void execute(const MhaStep& a, ThreadPool*) { k::mha_ref(a.s, a.w, a.q, a.qpos, a.kv, a.kpos, a.out, a.scratch); }
+void execute(const EncoderStep& a, ThreadPool*) { k::encoder_layer_ref(a.l, a.e, a.heads, a.ff, a.eps, a.w, a.x, a.pos, a.y, a.scratch); }
+void execute(const DecoderStep& a, ThreadPool*) {
+  k::decoder_layer_ref(a.lq, a.lk, a.e, a.heads, a.ff, a.eps, a.w, a.tgt, a.mem, a.qpos, a.mpos, a.y, a.scratch);
+}
+void execute(const PosEncStep& a, ThreadPool*) { k::sine_posenc2d_ref(a.h, a.w, a.feats, a.temperature, a.scale, a.eps, a.p); }
+void execute(const SigmoidStep& a, ThreadPool*) { k::sigmoid_ref(a.n, a.x, a.y); }
+void execute(const MaxStep& a, ThreadPool*) { k::max_over_axis_ref(a.rows, a.cols, a.axis, a.x, a.y); }
+void execute(const FillStep& a, ThreadPool*) {
+  for (size_t i = 0; i < a.n; ++i) a.y[i] = a.value;
+}
+void execute(const SinkhornStep& a, ThreadPool*) {
+  // The kernel works in float64 (spec §11); the point sets are widened into the scratch first.
+  double* src = a.scratch;
+  double* dst = src + 2 * static_cast<size_t>(a.n1);
+  double* rest = dst + 2 * static_cast<size_t>(a.n2);
+  for (int i = 0; i < 2 * a.n1; ++i) src[i] = a.src[i];
+  for (int i = 0; i < 2 * a.n2; ++i) dst[i] = a.dst[i];
+  const k::SinkhornResult r =
+      k::sinkhorn_points_ref(a.n1, src, a.n2, dst, a.reg, a.max_iter, a.tol, rest);
+  a.cost[0] = static_cast<float>(r.cost);
+}
+void execute(const PConvStep& a, ThreadPool* pool) {
+  k::conv2d_packed(a.s, a.x, a.w, a.b, a.res, a.act, a.slope, a.y, a.scratch, pool);
+}
+void execute(const PLinearStep& a, ThreadPool* pool) {
+  k::gemm_packed(a.m, a.n, a.kk, a.x, a.kk, a.w, a.y, a.n, a.ep, pool);
+}
+void execute(const PLayerNormStep& a, ThreadPool* pool) {
+  k::layernorm(a.m, a.n, a.x, a.res, a.gamma, a.beta, a.eps, a.y, pool);
+}
+void execute(const PGroupNormStep& a, ThreadPool*) {
+  if (a.tokens) k::groupnorm_tokens(a.rows, a.cols, a.groups, a.x, a.gamma, a.beta, a.eps, a.y, a.scratch);
+  else k::groupnorm_nchw(a.rows, a.cols, a.groups, a.x, a.gamma, a.beta, a.eps, a.y);
+}
+void execute(const PMhaStep& a, ThreadPool* pool) {
+  k::mha_packed(a.s, a.w, a.q, a.qpos, a.kv, a.kpos, nullptr, a.out, a.scratch, pool);
+}
+void execute(const PEncoderStep& a, ThreadPool* pool) {
+  k::encoder_layer_packed(a.l, a.e, a.heads, a.ff, a.eps, a.w, a.x, a.pos, a.y, a.scratch, pool);
+}
+void execute(const PDecoderStep& a, ThreadPool* pool) {
+  k::decoder_layer_packed(a.lq, a.lk, a.e, a.heads, a.ff, a.eps, a.w, a.tgt, a.mem, a.qpos,
+                          a.mpos, a.y, a.scratch, pool);
+}
+
+// Layout conversions (the inverse of kernels::pack_weight_nk / pack_conv_weight; format.h).
+void unpack_gemm_panel16(size_t rows, size_t per_row, const float* packed, float* w) {
+  for (size_t r = 0; r < rows; ++r)
+    for (size_t kk = 0; kk < per_row; ++kk)
+      w[r * per_row + kk] = packed[(r / 16) * 16 * per_row + kk * 16 + r % 16];
+}
+void unpack_conv_tile12(size_t rows, size_t per_row, const float* packed, float* w) {
+  for (size_t r = 0; r < rows; ++r)
+    for (size_t kk = 0; kk < per_row; ++kk)
+      w[r * per_row + kk] = packed[((r / 12) * per_row + kk) * 12 + r % 12];
+}
+
+// 64-byte aligned float buffer.
+struct Floats {
+  float* p = nullptr;
+  size_t n = 0;
+  Floats() = default;
+  explicit Floats(size_t count) : n(count) {
+    p = static_cast<float*>(::operator new(std::max<size_t>(count, 1) * sizeof(float),
+                                           std::align_val_t(64)));
+  }
+  Floats(Floats&& o) noexcept : p(o.p), n(o.n) { o.p = nullptr; o.n = 0; }
+  Floats& operator=(Floats&& o) noexcept {
+    std::swap(p, o.p);
+    std::swap(n, o.n);
+    return *this;
+  }
+  ~Floats() { if (p) ::operator delete(p, std::align_val_t(64)); }
+};
+
+enum class Layout { kPlain, kGemm, kConv };
+
+class CpuBackend final : public Backend {
+ public:
+  Status prepare(const Model& model, unsigned char* arena, const BackendOptions& options) override;
+  Status run(RunStats* stats) override;
+  size_t extra_scratch_bytes() const override { return extra_.n * sizeof(float); }
+  size_t converted_weight_bytes() const override {
+    size_t b = 0;
+    for (const auto& kv : converted_) b += kv.second.n * sizeof(float);
+    return b;
+  }
+  std::vector<std::pair<void*, size_t>> owned_regions() const override {
+    std::vector<std::pair<void*, size_t>> r;
+    if (extra_.n) r.emplace_back(extra_.p, extra_.n * sizeof(float));
+    for (const auto& kv : converted_) r.emplace_back(kv.second.p, kv.second.n * sizeof(float));
+    return r;
+  }
+
+ private:
+  Step bind(const fb::Op& op);
+  Step bind_reference(const fb::Op& op) const;
+  const float* in(const fb::Op& op, int i) const { return input_data(*model_, arena_, op.inputs()->Get(i)); }
+  const float* opt_in(const fb::Op& op, bool present, int i) const { return present ? in(op, i) : nullptr; }
+  float* out(const fb::Op& op) const { return arena_data(*model_, arena_, op.outputs()->Get(0)); }
+  float* scratch(const fb::Op& op) const { return arena_data(*model_, arena_, op.scratch()); }
+  // Weight slot i of op as row-major / GemmPanel16 / ConvRowTile12 (converted once if needed).
+  const float* w(const fb::Op& op, int i) const { return view(op.weights()->Get(i), Layout::kPlain); }
+  const float* wg(const fb::Op& op, int i) { return view(op.weights()->Get(i), Layout::kGemm); }
+  const float* wc(const fb::Op& op, int i) { return view(op.weights()->Get(i), Layout::kConv); }
+  const float* view(int tensor, Layout layout) const;
+  // Scratch of `floats` for an optimized step: the file's if large enough, else the shared
+  // session-owned buffer (pointer patched after binding; *extra set).
+  float* opt_scratch(const fb::Op& op, size_t floats, bool* extra) {
+    if (op.scratch() >= 0 && model_->graph().tensors()->Get(op.scratch())->size() >= floats * sizeof(float)) {
+      return scratch(op);
+    }
+    *extra = true;
+    extra_need_ = std::max(extra_need_, floats);
+    return nullptr;
+  }
+  k::MhaWeights mha_w(const fb::Op& op, int first) const {
+    return {w(op, first), w(op, first + 1), w(op, first + 2), w(op, first + 3)};
+  }
+  k::FfnNormWeights ffn_w(const fb::Op& op, int first) const {
+    return {w(op, first), w(op, first + 1), w(op, first + 2), w(op, first + 3)};
+  }
+  k::LnWeights ln_w(const fb::Op& op, int first) const { return {w(op, first), w(op, first + 1)}; }
+  k::MhaPackedWeights mha_p(const fb::Op& op, int first) {
+    return {wg(op, first), w(op, first + 1), wg(op, first + 2), w(op, first + 3)};
+  }
+  k::FfnPackedWeights ffn_p(const fb::Op& op, int first) {
+    return {wg(op, first), w(op, first + 1), wg(op, first + 2), w(op, first + 3)};
+  }
+  Status convert_weights(const fb::Op& op, bool reference);
+  Status convert(int tensor, Layout layout);
+
+  const Model* model_ = nullptr;
+  unsigned char* arena_ = nullptr;
+  ThreadPool* pool_ = nullptr;
+  int threads_ = 1;
+  std::vector<Step> steps_;
+  std::map<std::pair<int, Layout>, Floats> converted_;
+  size_t extra_need_ = 0;
+  Floats extra_;
+};
+
+uint32_t packing_of(Layout l) {
+  switch (l) {
+    case Layout::kGemm: return format::kPackingGemmPanel16;
+    case Layout::kConv: return format::kPackingConvRowTile12;
+    case Layout::kPlain: break;
+  }
+  return format::kPackingRowMajor;
+}
+
+const float* CpuBackend::view(int tensor, Layout layout) const {
+  const fb::Tensor& t = *model_->graph().tensors()->Get(tensor);
+  if (t.packing() == packing_of(layout)) return weight_data(*model_, tensor);
+  auto it = converted_.find({tensor, layout});
+  return it == converted_.end() ? nullptr : it->second.p;  // convert_weights ran first
+}
+
+Status CpuBackend::convert(int tensor, Layout layout) {
+  const fb::Tensor& t = *model_->graph().tensors()->Get(tensor);
+  if (t.packing() == packing_of(layout) || converted_.count({tensor, layout})) return Status::Ok();
+  const size_t rows = static_cast<size_t>(t.shape()->Get(0));
+  const size_t per_row = element_count(*model_, tensor) / rows;
+  const float* src = weight_data(*model_, tensor);
+  if (layout == Layout::kPlain) {
+    Floats plain(rows * per_row);
+    if (t.packing() == format::kPackingGemmPanel16) unpack_gemm_panel16(rows, per_row, src, plain.p);
+    else unpack_conv_tile12(rows, per_row, src, plain.p);
+    converted_.emplace(std::make_pair(tensor, layout), std::move(plain));
+    return Status::Ok();
+  }
+  if (t.packing() != format::kPackingRowMajor) {  // check_op rules this out; keep it explicit
+    return Status(StatusCode::kInternal, "weight '" + t.name()->str() + "' has packing " +
+                                             std::to_string(t.packing()) + ", cannot repack");
+  }
+  if (layout == Layout::kGemm) {
+    Floats packed(k::packed_weight_floats(static_cast<int>(rows), static_cast<int>(per_row)));
+    k::pack_weight_nk(static_cast<int>(rows), static_cast<int>(per_row), src, packed.p);
+    converted_.emplace(std::make_pair(tensor, layout), std::move(packed));
+  } else {
+    const int kk = static_cast<int>(t.shape()->Get(2));
+    const k::Conv2dShape cs{static_cast<int>(t.shape()->Get(1)), 1, 1, static_cast<int>(rows), kk, 1};
+    Floats packed(k::conv_weight_floats(cs));
+    k::pack_conv_weight(cs, src, packed.p);
+    converted_.emplace(std::make_pair(tensor, layout), std::move(packed));
+  }
+  return Status::Ok();
+}
+
+int dim_of(const Model& m, int tensor, int axis) {
+  return static_cast<int>(m.graph().tensors()->Get(tensor)->shape()->Get(axis));
+}
+
+// Which ops run on packed kernels in optimized mode.
+bool runs_packed(const Model& m, const fb::Op& op) {
+  switch (op.options_type()) {
+    case fb::OpOptions::Conv2dOptions:
+    case fb::OpOptions::LinearOptions:
+    case fb::OpOptions::LayerNormOptions:
+    case fb::OpOptions::GroupNormOptions:
+      return true;
+    case fb::OpOptions::MultiHeadAttentionOptions:
+      return op.options_as_MultiHeadAttentionOptions()->embed_dim() % k::kGemmNr == 0;
+    case fb::OpOptions::TransformerEncoderLayerOptions:
+      return op.options_as_TransformerEncoderLayerOptions()->d_model() % k::kGemmNr == 0;
+    case fb::OpOptions::TransformerDecoderLayerOptions:
+      return op.options_as_TransformerDecoderLayerOptions()->d_model() % k::kGemmNr == 0;
+    default:
+      (void)m;
+      return false;
+  }
+}
+
+Status CpuBackend::convert_weights(const fb::Op& op, bool reference) {
+  const int n = op.weights() ? static_cast<int>(op.weights()->size()) : 0;
+  std::vector<Layout> layout(static_cast<size_t>(n), Layout::kPlain);
+  if (!reference && runs_packed(*model_, op)) {
+    switch (op.options_type()) {
+      case fb::OpOptions::Conv2dOptions: layout[0] = Layout::kConv; break;
+      case fb::OpOptions::LinearOptions: layout[0] = Layout::kGemm; break;
+      case fb::OpOptions::MultiHeadAttentionOptions:
+      case fb::OpOptions::TransformerEncoderLayerOptions:
+      case fb::OpOptions::TransformerDecoderLayerOptions:
+        for (int i : {0, 2, 4, 6, 8, 10})
+          if (i < n && (op.options_type() != fb::OpOptions::MultiHeadAttentionOptions || i < 4) &&
+              (op.options_type() != fb::OpOptions::TransformerEncoderLayerOptions || i < 8))
+            layout[static_cast<size_t>(i)] = Layout::kGemm;
+        break;
+      default: break;
+    }
+  }
+  for (int i = 0; i < n; ++i) OSMI_RETURN_IF_ERROR(convert(op.weights()->Get(i), layout[static_cast<size_t>(i)]));
+  return Status::Ok();
+}
+
+// Rows of a [..., n] tensor viewed as a matrix.
+int rows_of(const Model& m, int tensor) {
+  const auto* shape = m.graph().tensors()->Get(tensor)->shape();
+  const int n = static_cast<int>(shape->Get(shape->size() - 1));
+  return static_cast<int>(element_count(m, tensor) / static_cast<size_t>(n));
+}
+
+Step CpuBackend::bind_reference(const fb::Op& op) const {
+  const Model& m = *model_;
+  const int x0 = op.inputs() && op.inputs()->size() ? op.inputs()->Get(0) : -1;
+  const int y0 = op.outputs()->Get(0);
+  const int stage = static_cast<int>(op.stage());
+  auto step = [&](StepArgs a) { return Step{std::move(a), stage, false}; };
+  const auto dim = [&](int t, int axis) { return dim_of(m, t, axis); };
+  switch (op.options_type()) {
+    case fb::OpOptions::Conv2dOptions: {
+      const auto& o = *op.options_as_Conv2dOptions();
+      const k::Conv2dShape s{dim(x0, 0), dim(x0, 1), dim(x0, 2),
+                             dim(op.weights()->Get(0), 0), o.kernel(), o.stride()};
+      return step(ConvStep{s, in(op, 0), w(op, 0), w(op, 1), opt_in(op, o.has_residual(), 1),
+                           static_cast<k::Act>(o.activation()), o.negative_slope(), out(op)});
+    }
+    case fb::OpOptions::AvgPool2dOptions:
+      return step(AvgPoolStep{dim(x0, 0), dim(x0, 1), dim(x0, 2), in(op, 0), out(op)});
+    case fb::OpOptions::ConcatOptions: {
+      const int axis = op.options_as_ConcatOptions()->axis();
+      ConcatStep c{{}, {}, 1, out(op)};
+      for (int d = 0; d < axis; ++d) c.outer *= static_cast<size_t>(dim(x0, d));
+      for (uint32_t i = 0; i < op.inputs()->size(); ++i) {
+        c.xs.push_back(in(op, static_cast<int>(i)));
+        c.inner.push_back(element_count(m, op.inputs()->Get(i)) / c.outer);
+      }
+      return step(std::move(c));
+    }
+    case fb::OpOptions::ToTokensOptions:
+      return step(ToTokensStep{dim(x0, 0), dim(x0, 1) * dim(x0, 2), in(op, 0), out(op)});
+    case fb::OpOptions::LinearOptions: {
+      const auto& o = *op.options_as_LinearOptions();
+      const int wt = op.weights()->Get(0);
+      return step(LinearStep{rows_of(m, x0), dim(wt, 1), dim(wt, 0), in(op, 0), w(op, 0),
+                             o.has_bias() ? w(op, 1) : nullptr, opt_in(op, o.has_residual(), 1),
+                             static_cast<k::Act>(o.activation()), o.negative_slope(), out(op)});
+    }
+    case fb::OpOptions::LayerNormOptions: {
+      const auto& o = *op.options_as_LayerNormOptions();
+      const int r = static_cast<int>(m.graph().tensors()->Get(x0)->shape()->size());
+      return step(LayerNormStep{rows_of(m, x0), dim(x0, r - 1), in(op, 0),
+                                opt_in(op, o.has_residual(), 1), w(op, 0), w(op, 1), o.eps(), out(op)});
+    }
+    case fb::OpOptions::GroupNormOptions: {
+      const auto& o = *op.options_as_GroupNormOptions();
+      const bool tokens = o.layout() == fb::Layout::Tokens;
+      const int rows = dim(x0, 0);
+      const int cols = tokens ? dim(x0, 1) : dim(x0, 1) * dim(x0, 2);
+      return step(GroupNormStep{tokens, rows, cols, o.groups(), in(op, 0), w(op, 0), w(op, 1), o.eps(), out(op)});
+    }
+    case fb::OpOptions::MultiHeadAttentionOptions: {
+      const auto& o = *op.options_as_MultiHeadAttentionOptions();
+      const int kpos = o.has_q_pos() ? 3 : 2;
+      return step(MhaStep{{dim(x0, 0), dim(op.inputs()->Get(1), 0), o.embed_dim(), o.num_heads()},
+                          mha_w(op, 0), in(op, 0), opt_in(op, o.has_q_pos(), 2), in(op, 1),
+                          opt_in(op, o.has_k_pos(), kpos), out(op), scratch(op)});
+    }
+    case fb::OpOptions::TransformerEncoderLayerOptions: {
+      const auto& o = *op.options_as_TransformerEncoderLayerOptions();
+      const k::EncoderLayerWeights wts{mha_w(op, 0), ffn_w(op, 4), ln_w(op, 8), ln_w(op, 10)};
+      return step(EncoderStep{dim(x0, 0), o.d_model(), o.nhead(), o.dim_ff(), o.eps(), wts,
+                              in(op, 0), opt_in(op, o.has_pos(), 1), out(op), scratch(op)});
+    }
+    case fb::OpOptions::TransformerDecoderLayerOptions: {
+      const auto& o = *op.options_as_TransformerDecoderLayerOptions();
+      const k::DecoderLayerWeights wts{mha_w(op, 0), mha_w(op, 4), ffn_w(op, 8),
+                                       ln_w(op, 12), ln_w(op, 14), ln_w(op, 16)};
+      const int mpos = o.has_query_pos() ? 3 : 2;
+      return step(DecoderStep{dim(x0, 0), dim(op.inputs()->Get(1), 0), o.d_model(), o.nhead(),
+                              o.dim_ff(), o.eps(), wts, in(op, 0), in(op, 1),
+                              opt_in(op, o.has_query_pos(), 2), opt_in(op, o.has_memory_pos(), mpos),
+                              out(op), scratch(op)});
+    }
+    case fb::OpOptions::SinePosEnc2DOptions: {
+      const auto& o = *op.options_as_SinePosEnc2DOptions();
+      return step(PosEncStep{o.h(), o.w(), o.num_feats(), o.temperature(), o.scale(), o.eps(), out(op)});
+    }
+    case fb::OpOptions::SigmoidOptions:
+      return step(SigmoidStep{element_count(m, x0), in(op, 0), out(op)});
+    case fb::OpOptions::MaxOverAxisOptions:
+      return step(MaxStep{dim(x0, 0), dim(x0, 1), op.options_as_MaxOverAxisOptions()->axis(),
+                          in(op, 0), out(op)});
+    case fb::OpOptions::FillOptions:
+      return step(FillStep{element_count(m, y0), op.options_as_FillOptions()->value(), out(op)});
+    case fb::OpOptions::SinkhornOptions: {
+      const auto& o = *op.options_as_SinkhornOptions();
+      return step(SinkhornStep{dim(x0, 0), dim(op.inputs()->Get(1), 0), in(op, 0), in(op, 1),
+                               o.reg(), o.max_iter(), o.tol(),
+                               reinterpret_cast<double*>(scratch(op)), out(op)});
+    }
+    case fb::OpOptions::NONE: break;
+  }
+  return step(FillStep{0, 0.0f, nullptr});  // unreachable: check_op rejected every other type
+}
+
+Step CpuBackend::bind(const fb::Op& op) {
+  const Model& m = *model_;
+  if (!runs_packed(m, op)) return bind_reference(op);
+  const int x0 = op.inputs()->Get(0);
+  const int stage = static_cast<int>(op.stage());
+  const auto dim = [&](int t, int axis) { return dim_of(m, t, axis); };
+  bool extra = false;
+  switch (op.options_type()) {
+    case fb::OpOptions::Conv2dOptions: {
+      const auto& o = *op.options_as_Conv2dOptions();
+      const k::Conv2dShape s{dim(x0, 0), dim(x0, 1), dim(x0, 2),
+                             dim(op.weights()->Get(0), 0), o.kernel(), o.stride()};
+      float* sc = opt_scratch(op, k::conv2d_scratch_floats(s, threads_), &extra);
+      return Step{PConvStep{s, in(op, 0), wc(op, 0), w(op, 1), opt_in(op, o.has_residual(), 1),
+                            static_cast<k::Act>(o.activation()), o.negative_slope(), out(op), sc},
+                  stage, extra};
+    }
+    case fb::OpOptions::LinearOptions: {
+      const auto& o = *op.options_as_LinearOptions();
+      const int wt = op.weights()->Get(0);
+      k::GemmEpilogue ep;
+      ep.bias = o.has_bias() ? w(op, 1) : nullptr;
+      ep.residual = opt_in(op, o.has_residual(), 1);
+      ep.ldr = dim(wt, 0);
+      ep.act = static_cast<k::Act>(o.activation());
+      ep.slope = o.negative_slope();
+      return Step{PLinearStep{rows_of(m, x0), dim(wt, 0), dim(wt, 1), in(op, 0), wg(op, 0), ep,
+                              out(op)},
+                  stage, false};
+    }
+    case fb::OpOptions::LayerNormOptions: {
+      const auto& o = *op.options_as_LayerNormOptions();
+      const int r = static_cast<int>(m.graph().tensors()->Get(x0)->shape()->size());
+      return Step{PLayerNormStep{rows_of(m, x0), dim(x0, r - 1), in(op, 0),
+                                 opt_in(op, o.has_residual(), 1), w(op, 0), w(op, 1), o.eps(),
+                                 out(op)},
+                  stage, false};
+    }
+    case fb::OpOptions::GroupNormOptions: {
+      const auto& o = *op.options_as_GroupNormOptions();
+      const bool tokens = o.layout() == fb::Layout::Tokens;
+      const int rows = dim(x0, 0);
+      const int cols = tokens ? dim(x0, 1) : dim(x0, 1) * dim(x0, 2);
+      float* sc = tokens ? opt_scratch(op, k::groupnorm_tokens_scratch_floats(cols), &extra) : nullptr;
+      return Step{PGroupNormStep{tokens, rows, cols, o.groups(), in(op, 0), w(op, 0), w(op, 1),
+                                 o.eps(), out(op), sc},
+                  stage, extra};
+    }
+    case fb::OpOptions::MultiHeadAttentionOptions: {
+      const auto& o = *op.options_as_MultiHeadAttentionOptions();
+      const int kpos = o.has_q_pos() ? 3 : 2;
+      const k::MhaShape s{dim(x0, 0), dim(op.inputs()->Get(1), 0), o.embed_dim(), o.num_heads()};
+      float* sc = opt_scratch(op, k::mha_packed_scratch_floats(s, threads_), &extra);
+      return Step{PMhaStep{s, mha_p(op, 0), in(op, 0), opt_in(op, o.has_q_pos(), 2), in(op, 1),
+                           opt_in(op, o.has_k_pos(), kpos), out(op), sc},
+                  stage, extra};
+    }
+    case fb::OpOptions::TransformerEncoderLayerOptions: {
+      const auto& o = *op.options_as_TransformerEncoderLayerOptions();
+      const int l = dim(x0, 0);
+      const k::EncoderLayerPacked wts{mha_p(op, 0), ffn_p(op, 4), ln_w(op, 8), ln_w(op, 10)};
+      float* sc = opt_scratch(op, k::encoder_layer_packed_scratch_floats(
+                                      l, o.d_model(), o.nhead(), o.dim_ff(), threads_), &extra);
+      return Step{PEncoderStep{l, o.d_model(), o.nhead(), o.dim_ff(), o.eps(), wts, in(op, 0),
+                               opt_in(op, o.has_pos(), 1), out(op), sc},
+                  stage, extra};
+    }
+    case fb::OpOptions::TransformerDecoderLayerOptions: {
+      const auto& o = *op.options_as_TransformerDecoderLayerOptions();
+      const int lq = dim(x0, 0), lk = dim(op.inputs()->Get(1), 0);
+      const k::DecoderLayerPacked wts{mha_p(op, 0), mha_p(op, 4), ffn_p(op, 8),
+                                      ln_w(op, 12), ln_w(op, 14), ln_w(op, 16)};
+      const int mpos = o.has_query_pos() ? 3 : 2;
+      float* sc = opt_scratch(op, k::decoder_layer_packed_scratch_floats(
+                                      lq, lk, o.d_model(), o.nhead(), o.dim_ff(), threads_), &extra);
+      return Step{PDecoderStep{lq, lk, o.d_model(), o.nhead(), o.dim_ff(), o.eps(), wts,
+                               in(op, 0), in(op, 1), opt_in(op, o.has_query_pos(), 2),
+                               opt_in(op, o.has_memory_pos(), mpos), out(op), sc},
+                  stage, extra};
+    }
+    default: break;
+  }
+  return bind_reference(op);
+}
+
+Status CpuBackend::prepare(const Model& model, unsigned char* arena, const BackendOptions& options) {
+  model_ = &model;
+  arena_ = arena;
+  pool_ = options.reference ? nullptr : options.pool;
+  threads_ = pool_ ? pool_->threads() : 1;
+  steps_.clear();
+  converted_.clear();
+  extra_need_ = 0;
+  const auto* ops = model.graph().ops();
+  if (!ops) return Status::Ok();
+  for (const fb::Op* op : *ops) OSMI_RETURN_IF_ERROR(convert_weights(*op, options.reference));
+  steps_.reserve(ops->size());
+  for (const fb::Op* op : *ops) {
+    steps_.push_back(options.reference ? bind_reference(*op) : bind(*op));
+  }
+  if (extra_need_) {
+    extra_ = Floats(extra_need_);
+    std::memset(extra_.p, 0, extra_need_ * sizeof(float));
+    for (Step& s : steps_) {
+      if (!s.extra_scratch) continue;
+      std::visit([&](auto& a) {
+        if constexpr (requires { a.scratch = extra_.p; }) a.scratch = extra_.p;
+      }, s.args);
+    }
+  }
+  return Status::Ok();
+}
+
+Status CpuBackend::run(RunStats* stats) {
+  ThreadPool* pool = pool_;
+  if (!stats) {
+    for (const Step& s : steps_) std::visit([pool](const auto& a) { execute(a, pool); }, s.args);
+    return Status::Ok();
+  }
+  using Clock = std::chrono::steady_clock;
+  for (double& t : stats->stage_ms) t = 0;
+  const Clock::time_point start = Clock::now();
+  Clock::time_point t = start;
+  for (const Step& s : steps_) {
+    std::visit([pool](const auto& a) { execute(a, pool); }, s.args);
+    const Clock::time_point now = Clock::now();
+    stats->stage_ms[s.stage] += std::chrono::duration<double, std::milli>(now - t).count();
+    t = now;
+  }
+  stats->total_ms = std::chrono::duration<double, std::milli>(t - start).count();
+  return Status::Ok();
+}
+
+}  // namespace
+
+std::unique_ptr<Backend> make_cpu_backend() { return std::make_unique<CpuBackend>(); }
+
+Status make_backend(Device device, std::unique_ptr<Backend>* out) {
+  switch (device) {
+    case Device::kCpu:
+    case Device::kAuto:  // the CPU backend is the only one built
+      *out = make_cpu_backend();
+      return Status::Ok();
+    case Device::kCuda:
+      return Status(StatusCode::kUnimplemented, "CUDA backend not built");
+  }
+  return Status(StatusCode::kInvalidArgument,
+                "unknown device " + std::to_string(static_cast<int>(device)));
+}
+
+}  // namespace osmi::detail
