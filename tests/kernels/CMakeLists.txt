@@ -66,3 +66,8 @@ gtest_discover_tests(osmi_kernels_attn_test TEST_PREFIX "kernels." DISCOVERY_TIM
 add_executable(osmi_gemm_conv_cross_check gemm_conv_cross_check.cpp)
 target_link_libraries(osmi_gemm_conv_cross_check PRIVATE osmi_kernels)
 add_test(NAME kernels.gemm_conv_cross_check COMMAND osmi_gemm_conv_cross_check)
+
+# The attention/norm/layer/Sinkhorn kernels allocate nothing (replaces global operator new).
+add_executable(osmi_attention_alloc_test attention_alloc_test.cpp)
+target_link_libraries(osmi_attention_alloc_test PRIVATE osmi_kernels GTest::gtest_main)
+gtest_discover_tests(osmi_attention_alloc_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
