@@ -18,6 +18,7 @@
 #include "graph/weight_spec.h"
 #include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
+#include "osmi/kernels/dispatch.h"
 #include "osmi/session.h"
 #include "safetensors.h"
 #include "test_util.h"
@@ -39,13 +40,13 @@ Status convert_file(const std::string& weights, const std::string& out, ConvertS
 // Runs the model on the golden's inputs and returns max |vertices - golden vertices|; the
 // runtime's vertices go to `ours` when given.
 double max_vertex_error(const std::string& model_path, const std::string& golden_path,
-                        std::vector<float>* ours = nullptr) {
+                        std::vector<float>* ours = nullptr, const SessionOptions& so = {}) {
   std::unique_ptr<Model> model;
   Status s = Model::load(model_path, LoadOptions{}, &model);
   EXPECT_TRUE(s.ok()) << s.message();
   if (!s.ok()) return INFINITY;
   std::unique_ptr<Session> session;
-  s = Session::create(*model, SessionOptions{}, &session);
+  s = Session::create(*model, so, &session);
   EXPECT_TRUE(s.ok()) << s.message();
   if (!s.ok()) return INFINITY;
   st::File golden;
@@ -76,6 +77,33 @@ double max_vertex_error(const std::string& model_path, const std::string& golden
   double err = 0;
   for (size_t i = 0; i < n; ++i) err = std::max(err, std::abs(double(y[i]) - want[i]));
   return err;
+}
+
+// Calls f(options, label, vertices-out) for the reference kernels and for the optimized kernels
+// on every ISA this CPU runs at 1, 2 and 3 threads; checks the optimized results are
+// bit-identical across thread counts for each ISA.
+template <class F>
+void for_each_backend(F&& f, std::vector<int> thread_counts = {1, 2, 3}) {
+  SessionOptions ref;
+  ref.reference_kernels = true;
+  std::vector<float> v;
+  f(ref, std::string("reference kernels"), &v);
+  const kernels::Isa best = kernels::active_isa();
+  for (kernels::Isa isa : {kernels::Isa::Scalar, kernels::Isa::Avx2, kernels::Isa::Avx512,
+                           kernels::Isa::Neon}) {
+    if (!kernels::isa_supported(isa)) continue;
+    ASSERT_TRUE(kernels::set_isa(isa));
+    std::vector<float> first;
+    for (int t : thread_counts) {
+      SessionOptions so;
+      so.threads = t;
+      const std::string what = std::string(kernels::isa_name(isa)) + " " + std::to_string(t) + " thread(s)";
+      f(so, what, &v);
+      if (first.empty()) first = v;
+      else EXPECT_EQ(v, first) << what << " differs from " << thread_counts[0] << " thread(s)";
+    }
+  }
+  kernels::set_isa(best);
 }
 
 TEST(ConvertE2E, RandomTinyCheckpointConvertsLoadsAndRuns) {
@@ -136,6 +164,14 @@ TEST(ConvertE2E, CommittedTinyGolden) {
   const double err = max_vertex_error(out, dir + "/golden.safetensors");
   std::printf("[e2e] tiny golden: max |vertices - golden| = %.3g\n", err);
   EXPECT_LE(err, 1e-4);
+  // Every backend path meets spec §13 against the golden: the reference kernels (packed file
+  // unpacked at create) and the optimized kernels on every ISA at 1, 2 and 3 threads, which
+  // must agree bit for bit across thread counts (the kernels' guarantee).
+  for_each_backend([&](const SessionOptions& so, const std::string& what, std::vector<float>* v) {
+    const double e = max_vertex_error(out, dir + "/golden.safetensors", v, so);
+    std::printf("[e2e] tiny golden, %s: %.3g\n", what.c_str(), e);
+    EXPECT_LE(e, 1e-4) << what;
+  });
 }
 
 #ifdef OSMI_HAVE_TORCH
@@ -147,7 +183,7 @@ TEST(ConvertE2E, CommittedTinyGolden) {
 //    model carries its own rounding error (MEASURED ~1.1e-4 at the demo config with an earlier
 //    checkpoint generator, while the runtime, accumulating in double, stayed ~1.4e-5 from float64).
 void live_round_trip(const std::string& config, const std::string& tag,
-                     const std::string& dtype = "f32") {
+                     const std::string& dtype = "f32", bool every_backend = false) {
   const std::string dir = testing::temp_dir("live_" + tag);
   const std::string cmd = std::string(OSMI_PYTHON) + " " +
                           testing::repo_path("tests/converter/live_reference.py") + " " + config +
@@ -208,6 +244,17 @@ void live_round_trip(const std::string& config, const std::string& tag,
               tag.c_str(), err64, err32, golden_err);
   EXPECT_LE(err64, 1e-4);
   EXPECT_LE(err32, 1e-4 + golden_err);
+  if (!every_backend) return;
+  for_each_backend(
+      [&](const SessionOptions& so, const std::string& what, std::vector<float>* v) {
+        max_vertex_error(out, golden, v, so);
+        double e64 = 0;
+        for (size_t i = 0; i < f64.size() && i < v->size(); ++i)
+          e64 = std::max(e64, std::abs((*v)[i] - f64[i]));
+        std::printf("[e2e] %s live, %s: runtime vs f64 %.3g\n", tag.c_str(), what.c_str(), e64);
+        EXPECT_LE(e64, 1e-4) << what;
+      },
+      {1, 2});
 }
 #endif
 
@@ -216,7 +263,7 @@ TEST(ConvertE2E, LiveDemoCheckpointMatchesPyTorch) {
 #ifndef OSMI_HAVE_TORCH
   GTEST_SKIP() << "no PyTorch: live demo parity skipped";
 #else
-  live_round_trip(testing::repo_path("models/configs/demo.json"), "demo");
+  live_round_trip(testing::repo_path("models/configs/demo.json"), "demo", "f32", true);
 #endif
 }
 
