@@ -20,8 +20,13 @@ def load(path):
         return json.load(f)
 
 
+PEAK = {"avx512": 0.0, "avx2": 0.0}  # best single-core peaks seen by any of the binaries
+
+
 def rates(doc):
-    """name -> (best GFLOP/s, peak GFLOP/s, count) over repetitions."""
+    """name -> (best GFLOP/s, peak GFLOP/s, count) over repetitions. The peak is threads x the
+    best single-core peak measured by either binary for the ISA the implementation runs (a probe
+    that lost its core to another process must not inflate % of peak)."""
     out = collections.OrderedDict()
     for b in doc["benchmarks"]:
         if b.get("run_type") == "aggregate" or "error_occurred" in b:
@@ -31,7 +36,9 @@ def rates(doc):
         g = b["GFLOPS"]
         if threads == 1:
             g = g * b["real_time"] / b["cpu_time"]
-        best, peak, count = out.get(name, (0.0, b["peak_GFLOPS"], b.get("count", 1)))
+        isa = "avx2" if "/ours_avx2/" in b["name"] else "avx512"
+        peak1 = PEAK[isa] or b["peak_GFLOPS"] / max(threads, 1)
+        best, peak, count = out.get(name, (0.0, peak1 * threads, b.get("count", 1)))
         out[name] = (max(best, g), peak, count)
     return out
 
@@ -68,6 +75,8 @@ def table(r, family, peers, base="ours_avx512"):
 def main():
     out_md, out_json, gemm_path, conv_path = sys.argv[1:5]
     gemm, conv = load(gemm_path), load(conv_path)
+    for isa in PEAK:
+        PEAK[isa] = max(float(d["context"].get(f"fma_peak_{isa}_gflops_1core", 0)) for d in (gemm, conv))
     rg, rc = rates(gemm), rates(conv)
     ctx = gemm["context"]
     try:
@@ -88,8 +97,10 @@ def main():
         f"- commit `{commit}`, {ctx.get('date', '')}, host `{platform.node()}`, CPU `{cpu}`, "
         f"{ctx.get('num_cpus')} CPUs @ {ctx.get('mhz_per_cpu')} MHz (nominal), load average at start "
         f"{ctx.get('load_avg')}",
-        f"- measured single-core FMA peak: AVX-512 {float(ctx.get('fma_peak_avx512_gflops_1core', 0)):.1f} GFLOP/s, "
-        f"AVX2 {float(ctx.get('fma_peak_avx2_gflops_1core', 0)):.1f} GFLOP/s (thread CPU time, best of 5); "
+        f"- measured single-core FMA peak (best of gemm_bench / conv_bench, each best of 5 in thread CPU time): "
+        f"AVX-512 {PEAK['avx512']:.1f} GFLOP/s, AVX2 {PEAK['avx2']:.1f} GFLOP/s "
+        f"(this run: gemm_bench {float(gemm['context'].get('fma_peak_avx512_gflops_1core', 0)):.0f}, "
+        f"conv_bench {float(conv['context'].get('fma_peak_avx512_gflops_1core', 0)):.0f} for AVX-512); "
         f"Eigen SIMD: {ctx.get('eigen_simd', '?')}",
         "- GF/s = best repetition; 1 thread from thread CPU time, 2 threads from wall time. "
         "% peak = ours / (threads × single-core peak of the ISA used).",
