@@ -1,4 +1,5 @@
 // osmi bench --model M.osmi [--iters N] [--warmup N] [--threads N] [--budget-ms B] [--rate HZ] [--json]
+//            [--reference-kernels] [--pin]
 // Latency as a real-time user needs it (issue 5, spec §16): init, first run, warm-up, then the
 // steady-state distribution (min/p50/p90/p99/p99.9/max/std), the fraction within the budget,
 // per-stage p50s, memory (arena, weights, peak RSS, minor-fault growth in steady state), threads,
@@ -19,6 +20,7 @@
 #include "cli/commands.h"
 #include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
+#include "osmi/kernels/dispatch.h"
 #include "osmi/session.h"
 
 #ifndef OSMI_BUILD_COMMIT
@@ -79,7 +81,7 @@ void fill_inputs(const Model& model, Session& s) {
 }  // namespace
 
 int cmd_bench(const std::vector<std::string>& argv) {
-  Args args(argv, {"--model", "--iters", "--warmup", "--threads", "--budget-ms", "--rate"}, {"--json"});
+  Args args(argv, {"--model", "--iters", "--warmup", "--threads", "--budget-ms", "--rate"}, {"--json", "--reference-kernels", "--pin"});
   if (!args.positional().empty()) throw ArgError("unexpected argument '" + args.positional()[0] + "'");
   const std::string path = args.str("--model");
   const long iters = args.integer("--iters", 100, 1, 10000000);
@@ -97,6 +99,8 @@ int cmd_bench(const std::vector<std::string>& argv) {
   if (!st.ok()) throw std::runtime_error(st.message());
   SessionOptions so;
   so.threads = threads;
+  so.reference_kernels = args.has("--reference-kernels");
+  so.pin_threads = args.has("--pin");
   std::unique_ptr<Session> session;
   st = Session::create(*model, so, &session);
   if (!st.ok()) throw std::runtime_error(st.message());
@@ -157,11 +161,15 @@ int cmd_bench(const std::vector<std::string>& argv) {
     if (v.back() > 0) stage_p50[stage_name(s)] = percentile(v, 0.5);
   }
   const std::vector<int> cpus = affinity();
+  const std::string isa = so.reference_kernels ? std::string("scalar-reference")
+                                               : kernels::isa_name(kernels::active_isa());
   nlohmann::json j = {
       {"model", path},
       {"build_commit", OSMI_BUILD_COMMIT},
-      {"isa", "scalar-reference"},
+      {"isa", isa},
+      {"kernels", so.reference_kernels ? "reference" : "optimized"},
       {"threads", threads},
+      {"pinned_workers", so.pin_threads},
       {"affinity", cpus},
       {"iters", iters},
       {"warmup", warmup},
@@ -178,6 +186,8 @@ int cmd_bench(const std::vector<std::string>& argv) {
       {"within_budget_fraction", double(within) / double(samples.size())},
       {"stage_p50_ms", stage_p50},
       {"arena_bytes", session->arena_bytes()},
+      {"session_extra_scratch_bytes", session->extra_scratch_bytes()},
+      {"session_converted_weight_bytes", session->converted_weight_bytes()},
       {"weights_bytes", model->data_size()},
       {"peak_rss_bytes", u2.max_rss_kb * 1024},
       {"rss_growth_init_bytes", (u1.max_rss_kb - u0.max_rss_kb) * 1024},
@@ -190,7 +200,7 @@ int cmd_bench(const std::vector<std::string>& argv) {
     return 0;
   }
   std::printf("model %s  (build %s, isa %s, %d thread(s), %zu cpu(s) in affinity mask)\n", path.c_str(),
-              OSMI_BUILD_COMMIT, "scalar-reference", threads, cpus.size());
+              OSMI_BUILD_COMMIT, isa.c_str(), threads, cpus.size());
   std::printf("init %.2f ms   first run %.2f ms   warm-up %ld runs\n", init_ms, first_ms, warmup);
   std::printf("steady (%ld runs%s): min %.3f  p50 %.3f  p90 %.3f  p99 %.3f  p99.9 %.3f  max %.3f  std %.3f ms\n",
               iters, rate > 0 ? (", paced at " + std::to_string(rate) + " Hz").c_str() : "", sorted.front(), p50,
@@ -199,8 +209,9 @@ int cmd_bench(const std::vector<std::string>& argv) {
   if (has_budget) std::printf("within %.1f ms budget: %.2f%%\n", budget, 100.0 * double(within) / double(samples.size()));
   std::printf("stage p50 (ms):");
   for (auto it = stage_p50.begin(); it != stage_p50.end(); ++it) std::printf(" %s %.3f", it.key().c_str(), it.value().get<double>());
-  std::printf("\nmemory: arena %zu B, weights %zu B, peak RSS %ld KiB, steady-state minor faults %ld\n",
-              session->arena_bytes(), model->data_size(), u2.max_rss_kb, u2.minor_faults - u1.minor_faults);
+  std::printf("\nmemory: arena %zu B (+%zu B per-thread scratch, +%zu B converted weights), weights %zu B, peak RSS %ld KiB, steady-state minor faults %ld\n",
+              session->arena_bytes(), session->extra_scratch_bytes(), session->converted_weight_bytes(),
+              model->data_size(), u2.max_rss_kb, u2.minor_faults - u1.minor_faults);
   return 0;
 }
 

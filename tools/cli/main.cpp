@@ -14,7 +14,8 @@ void usage() {
                "  run --model M.osmi --image IMG.png [--seg SEG.png] --llp H.npy [--vci H.npy]\n"
                "      [--ova FEATS.npy] [--threads N] [--budget-ms B] [--mask OUT.png] [--overlay OUT.png] [--json]\n"
                "  ot --source S.npy --target T.npy [--reg E] [--max-iters N] [--tol T] [--json]\n"
-               "  bench --model M.osmi [--iters N] [--warmup N] [--threads N] [--budget-ms B] [--rate HZ] [--json]\n");
+               "  bench --model M.osmi [--iters N] [--warmup N] [--threads N] [--budget-ms B] [--rate HZ] [--json]\n"
+               "        [--reference-kernels] [--pin]\n");
 }
 }  // namespace
 
