@@ -37,3 +37,8 @@ if(OSMI_PIL_RC EQUAL 0)
     set_tests_properties(cli_e2e_demo PROPERTIES FIXTURES_REQUIRED osmi_demo_pair)
   endif()
 endif()
+
+# osmi bench reports the kernel path (ISA, reference vs optimized), threads, pinning, extra memory.
+add_test(NAME cli_bench_reports_kernels
+         COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_bench_cli.py $<TARGET_FILE:osmi>
+                 $<TARGET_FILE:osmi-convert> ${OSMI_TEST_DATA}/e2e_tiny/checkpoint.safetensors)

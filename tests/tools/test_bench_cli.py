@@ -1,0 +1,37 @@
+#!/usr/bin/env python3
+"""osmi bench on the committed tiny model: the optimized kernels report the ISA in use (the one
+forced with OSMI_ISA), --reference-kernels reports the reference path, both report the session's
+extra memory, and the thread count / pinning options reach the report.
+usage: test_bench_cli.py OSMI OSMI_CONVERT CHECKPOINT"""
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+osmi, convert, ckpt = sys.argv[1:4]
+with tempfile.TemporaryDirectory() as d:
+    model = os.path.join(d, "tiny.osmi")
+    subprocess.run([convert, "--weights", ckpt, "-o", model], check=True, capture_output=True)
+
+    def bench(*extra, isa="scalar"):
+        env = dict(os.environ, OSMI_ISA=isa)
+        r = subprocess.run([osmi, "bench", "--model", model, "--iters", "5", "--warmup", "1", "--json", *extra],
+                           env=env, capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout)
+
+    j = bench()
+    assert j["isa"] == "scalar" and j["kernels"] == "optimized", j
+    # A pre-packed file on the optimized kernels converts nothing at create.
+    assert j["session_converted_weight_bytes"] == 0, j
+    j = bench("--threads", "2", "--pin")
+    assert j["threads"] == 2 and j["pinned_workers"] is True, j
+    j = bench("--reference-kernels")
+    assert j["isa"] == "scalar-reference" and j["kernels"] == "reference", j
+    # ...while the reference kernels need the packed weights unpacked once.
+    assert j["session_converted_weight_bytes"] > 0, j
+    r = subprocess.run([osmi, "bench", "--model", model, "--reference-kernels", "--threads", "2"],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "reference_kernels are single-threaded" in r.stderr, r.stderr
+print("ok")
