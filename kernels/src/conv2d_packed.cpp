@@ -60,6 +60,10 @@ struct ConvJob {
   int co_tiles, co_blocks;
 };
 
+// 16 floats, a compile-time size the compiler turns into a few vector moves (a variable-size
+// memcpy is a library call that costs about as much as the copy itself at this size).
+inline void copy_panel_row(float* dst, const float* src) { std::memcpy(dst, src, sizeof(float) * kPanel); }
+
 // A run of panel lanes that lies in one output row.
 struct Segment {
   int lane0, len, oy, ox0;
@@ -81,6 +85,10 @@ void im2col_panels(const ConvJob& j, int p0, int count, int kk0, int kc, float* 
       for (int q = 0; q < panels; ++q) {
         float* d = dst + q * panel_stride + r * kPanel;
         const int lanes = std::min(kPanel, count - q * kPanel);
+        if (lanes == kPanel) {
+          copy_panel_row(d, src + q * kPanel);
+          continue;
+        }
         std::memcpy(d, src + q * kPanel, sizeof(float) * lanes);
         std::fill(d + lanes, d + kPanel, 0.0f);
       }
@@ -116,12 +124,20 @@ void im2col_panels(const ConvJob& j, int p0, int count, int kk0, int kc, float* 
         }
         const float* row = xc + static_cast<size_t>(iy) * s.w;
         const int ix0 = sg.ox0 * s.stride + kx - pad;
-        if (s.stride == 1) {
+        if (s.stride == 1 && sg.len == kPanel && ix0 >= 0 && ix0 + kPanel <= s.w) {
+          copy_panel_row(o, row + ix0);  // the common interior case, fixed size: no call
+        } else if (s.stride == 1) {
           const int lo = std::min(sg.len, std::max(0, -ix0));
           const int hi = std::max(lo, std::min(sg.len, s.w - ix0));
           std::fill(o, o + lo, 0.0f);
           std::memcpy(o + lo, row + ix0 + lo, sizeof(float) * (hi - lo));
           std::fill(o + hi, o + sg.len, 0.0f);
+        } else if (ix0 >= 0 && ix0 + (sg.len - 1) * s.stride < s.w) {
+          // Interior run of a strided conv: no bounds test, so the compiler can vectorise the
+          // even-lane gather with shuffles.
+          const float* rs = row + ix0;
+          const int st = s.stride;
+          for (int l = 0; l < sg.len; ++l) o[l] = rs[l * st];
         } else {
           for (int l = 0; l < sg.len; ++l) {
             const int ix = ix0 + l * s.stride;
