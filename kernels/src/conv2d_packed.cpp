@@ -85,6 +85,10 @@ void im2col_panels(const ConvJob& j, int p0, int count, int kk0, int kc, float* 
       for (int q = 0; q < panels; ++q) {
         float* d = dst + q * panel_stride + r * kPanel;
         const int lanes = std::min(kPanel, count - q * kPanel);
+        // Each channel row of the block is a separate short stream (cin of them), too many for
+        // the hardware prefetchers: fetch the next block's line into L2 while copying this one.
+        // (A prefetch never faults, so running past the end of x on the last block is fine.)
+        __builtin_prefetch(src + q * kPanel + j.pb.nb, 0, 2);
         if (lanes == kPanel) {
           copy_panel_row(d, src + q * kPanel);
           continue;
@@ -108,9 +112,22 @@ void im2col_panels(const ConvJob& j, int p0, int count, int kk0, int kc, float* 
       l += len;
     }
   }
+  // Input span the next pixel block reads from each channel, prefetched into L2 on the
+  // channel's first tap (same reason as the 1x1 case; capped so a tall block cannot flood L2).
+  size_t pf_begin = 0, pf_lines = 0;
+  if (p0 + j.pb.nb < j.npix) {
+    const int q0 = p0 + j.pb.nb, q1 = std::min(j.npix, q0 + j.pb.nb) - 1;
+    const int iy0 = std::max(0, (q0 / j.ow) * s.stride - pad);
+    const int iy1 = std::min(s.h - 1, (q1 / j.ow) * s.stride - pad + s.k - 1);
+    pf_begin = static_cast<size_t>(iy0) * s.w;
+    const size_t pf_end = static_cast<size_t>(iy1 + 1) * s.w;
+    pf_lines = std::min<size_t>(128, (pf_end - pf_begin + 15) / 16);
+  }
   for (int r = 0; r < kc; ++r) {
     const int kk = kk0 + r, ci = kk / taps, ky = (kk % taps) / s.k, kx = kk % s.k;
     const float* xc = j.x + static_cast<size_t>(ci) * plane;
+    if (kk % taps == 0)
+      for (size_t l = 0; l < pf_lines; ++l) __builtin_prefetch(xc + pf_begin + l * 16, 0, 2);
     for (int q = 0; q < panels; ++q) {
       float* d = dst + q * panel_stride + r * kPanel;
       const int lanes = std::min(kPanel, count - q * kPanel);
