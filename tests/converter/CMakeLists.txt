@@ -9,6 +9,7 @@ add_executable(osmi_converter_tests
   ${CMAKE_CURRENT_SOURCE_DIR}/arena_planner_test.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/darknet_test.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/writer_test.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/packing_test.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/robustness_test.cpp)
 target_compile_definitions(osmi_converter_tests PRIVATE OSMI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(osmi_converter_tests PRIVATE osmi_converter nlohmann_json::nlohmann_json
