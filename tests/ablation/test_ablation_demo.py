@@ -13,8 +13,10 @@ with only the inputs the model takes (no --vci / --ova / --seg respectively), an
   * passing the dropped input anyway is a one-line error that names it.
 usage: test_ablation_demo.py OSMI OSMI_CONVERT REPO_ROOT --variant vci|ova|seg
 """
+import atexit
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -48,6 +50,8 @@ def run(*argv, expect_ok=True):
 
 
 tmp = tempfile.mkdtemp(prefix=f"osmi_ablation_{variant}_")
+if not os.environ.get("OSMI_KEEP_TMP"):  # set it to keep the files for a look
+    atexit.register(shutil.rmtree, tmp, True)
 P = lambda name: os.path.join(tmp, name)  # noqa: E731
 sets = ["--set", f"use_{variant}=false"] + (["--set", "d_sbae=128"] if variant == "seg" else [])
 run(PY, os.path.join(root, "models", "make_test_data.py"), "--config", "demo", *sets,

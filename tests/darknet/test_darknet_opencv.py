@@ -33,8 +33,10 @@ Then it checks:
 usage: test_darknet_opencv.py OSMI OSMI_CONVERT OPENCV_HELPER REPO_ROOT --config tiny|demo [--set FIELD=JSON]...
 (ctest runs tiny and demo widths at DarkNet-53's depth: --set blocks=[1,2,8,8,4] --set neck_blocks=2.)
 """
+import atexit
 import json
 import os
+import shutil
 import struct
 import subprocess
 import sys
@@ -82,6 +84,8 @@ if overrides:
     cfg = Config.from_dict(raw)
     config_name += "+" + ",".join(overrides)
 tmp = tempfile.mkdtemp(prefix=f"osmi_darknet_{config_name}_")
+if not os.environ.get("OSMI_KEEP_TMP"):  # set it to keep the files for a look
+    atexit.register(shutil.rmtree, tmp, True)
 P = lambda name: os.path.join(tmp, name)  # noqa: E731
 backbone = darknet_io.backbone_conv_count(cfg)
 
