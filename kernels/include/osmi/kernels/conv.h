@@ -29,7 +29,8 @@ size_t conv2d_scratch_floats(const Conv2dShape& s, int threads);
 
 // Same semantics as conv2d_ref (bias, residual nullable; residual [cout][oh][ow] added after
 // the activation). Uses the active ISA; splits pixel blocks and channel blocks over `pool`.
-// The result does not depend on the thread count. No allocation.
+// The result does not depend on the thread count. No allocation. y must not overlap x or the
+// residual (y holds partial sums between K blocks).
 void conv2d_packed(const Conv2dShape& s, const float* x, const float* packed_w, const float* bias,
                    const float* residual, Act act, float slope, float* y, float* scratch,
                    ThreadPool* pool);

@@ -29,7 +29,8 @@ struct GemmEpilogue {
 };
 
 // y (row stride ldy) = act(x (row stride ldx) · W^T + bias) (+ residual). Uses the active ISA
-// (dispatch.h) and splits work over `pool` when non-null. No allocation.
+// (dispatch.h) and splits work over `pool` when non-null. No allocation. y must not overlap x or
+// the residual (y holds partial sums between K blocks).
 void gemm_packed(int m, int n, int k, const float* x, int ldx, const float* packed_w, float* y,
                  int ldy, const GemmEpilogue& ep, ThreadPool* pool);
 
