@@ -49,12 +49,16 @@ TEST(WeightPacking, TinyGraphLayoutsAndSizes) {
     const graph::Tensor& w = g.tensors[t];
     EXPECT_EQ(w.packing, static_cast<uint32_t>(role[t])) << w.name;
     const uint64_t rows = static_cast<uint64_t>(w.shape[0]), per_row = w.numel() / w.shape[0];
-    if (role[t] == 1) EXPECT_EQ(w.stored_floats(), kernels::packed_weight_floats(int(rows), int(per_row))) << w.name;
+    if (role[t] == 1) {
+      EXPECT_EQ(w.stored_floats(), kernels::packed_weight_floats(int(rows), int(per_row))) << w.name;
+    }
     if (role[t] == 2) {
       const kernels::Conv2dShape cs{int(w.shape[1]), 1, 1, int(rows), int(w.shape[2]), 1};
       EXPECT_EQ(w.stored_floats(), kernels::conv_weight_floats(cs)) << w.name;
     }
-    if (role[t] == 0) EXPECT_EQ(w.stored_floats(), static_cast<uint64_t>(w.numel())) << w.name;
+    if (role[t] == 0) {
+      EXPECT_EQ(w.stored_floats(), static_cast<uint64_t>(w.numel())) << w.name;
+    }
   }
 }
 

@@ -162,8 +162,12 @@ void compare_all(GraphBuilder (*make)(uint32_t), const char* tag) {
                                (is_packed ? " packed file" : " row-major file");
       Outputs one = run_once(*li->model, g, opts(false, 1), &s);
       expect_close(one, ref, what + " 1 thread");
-      if (is_packed && std::string(tag) == "all_ops") EXPECT_EQ(s->converted_weight_bytes(), 0u);
-      if (!is_packed) EXPECT_GT(s->converted_weight_bytes(), 0u);
+      if (is_packed && std::string(tag) == "all_ops") {
+        EXPECT_EQ(s->converted_weight_bytes(), 0u);
+      }
+      if (!is_packed) {
+        EXPECT_GT(s->converted_weight_bytes(), 0u);
+      }
       const size_t extra1 = s->extra_scratch_bytes();
       for (int threads : {2, 3}) {
         EXPECT_EQ(run_once(*li->model, g, opts(false, threads), &s), one)
@@ -346,8 +350,11 @@ TEST(SessionRealTime, LockMemory) {
   ASSERT_EQ(getrlimit(RLIMIT_MEMLOCK, &old), 0);
   Status st = Session::create(*li.model, o, &s);
   // Small model: fits the default 8 MiB limit (or the process may lock freely).
-  if (st.ok()) EXPECT_TRUE(s->run().ok());
-  else EXPECT_NE(st.message().find("RLIMIT_MEMLOCK"), std::string::npos) << st.message();
+  if (st.ok()) {
+    EXPECT_TRUE(s->run().ok());
+  } else {
+    EXPECT_NE(st.message().find("RLIMIT_MEMLOCK"), std::string::npos) << st.message();
+  }
   s.reset();
   // With no lockable memory at all the error names the limit (root has CAP_IPC_LOCK: skip).
   if (geteuid() == 0) GTEST_SKIP() << "root ignores RLIMIT_MEMLOCK";
