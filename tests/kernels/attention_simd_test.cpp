@@ -89,8 +89,12 @@ CoreRef core_ref(int lq, int lk, int e, int heads, const float* q, int ldq, cons
 
 class AttentionSimd : public ::testing::TestWithParam<k::Isa> {
  protected:
-  void SetUp() override { ASSERT_TRUE(k::set_isa(GetParam())); }
-  void TearDown() override { k::set_isa(k::best_isa()); }
+  void SetUp() override {
+    prev_ = k::active_isa();  // restored after the test (keeps an OSMI_ISA override in force)
+    ASSERT_TRUE(k::set_isa(GetParam()));
+  }
+  void TearDown() override { k::set_isa(prev_); }
+  k::Isa prev_ = k::Isa::Scalar;
 };
 
 }  // namespace

@@ -94,8 +94,12 @@ std::vector<k::Isa> isas() {
 
 class TransformerSimd : public ::testing::TestWithParam<k::Isa> {
  protected:
-  void SetUp() override { ASSERT_TRUE(k::set_isa(GetParam())); }
-  void TearDown() override { k::set_isa(k::best_isa()); }
+  void SetUp() override {
+    prev_ = k::active_isa();  // restored after the test (keeps an OSMI_ISA override in force)
+    ASSERT_TRUE(k::set_isa(GetParam()));
+  }
+  void TearDown() override { k::set_isa(prev_); }
+  k::Isa prev_ = k::Isa::Scalar;
 };
 
 }  // namespace

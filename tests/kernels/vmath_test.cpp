@@ -65,8 +65,12 @@ double max_ulp(const std::vector<T>& x, F fn, bool is_exp) {
 
 class Vmath : public ::testing::TestWithParam<k::Isa> {
  protected:
-  void SetUp() override { ASSERT_TRUE(k::set_isa(GetParam())); }
-  void TearDown() override { k::set_isa(k::best_isa()); }
+  void SetUp() override {
+    prev_ = k::active_isa();  // restored after the test (keeps an OSMI_ISA override in force)
+    ASSERT_TRUE(k::set_isa(GetParam()));
+  }
+  void TearDown() override { k::set_isa(prev_); }
+  k::Isa prev_ = k::Isa::Scalar;
 };
 
 }  // namespace
