@@ -1,5 +1,5 @@
-// attention_heads: K transposed per head into [dh][lk_pad] (so the score micro-tile reads keys
-// as vectors) and V copied per head into contiguous [lk][dh] (the projections leave V rows 3e
+// attention_heads: K transposed per head into 64-key panels [lk_pad/64][dh][64] (the score
+// micro-tile reads keys as vectors, and one key block is one contiguous 64*dh stream) and V copied per head into contiguous [lk][dh] (the projections leave V rows 3e
 // floats apart: a multiple of 4 KiB, so a block of V rows would fall into one L1 set and one
 // TLB entry each), then the flash core of the active ISA over (head, 48-row block) chunks.
 #include <algorithm>
@@ -48,7 +48,7 @@ void run_chunks(ThreadPool* pool, int n, F&& f) {
 
 }  // namespace
 
-// K^T [heads][dh][lk_pad] | V [heads][lk][dh]
+// K^T [heads][lk_pad/64][dh][64] | V [heads][lk][dh]
 size_t attention_heads_scratch_floats(int lk, int e) {
   return static_cast<size_t>(e) * lk_padded(lk) + static_cast<size_t>(e) * lk;
 }
@@ -63,16 +63,12 @@ void attention_heads(int lq, int lk, int e, int heads, const float* q, int ldq, 
   run_chunks(pool, heads, [&](int h) {
     float* kth = kt + static_cast<size_t>(h) * dh * lk_pad;
     // Rows of K read in order, K^T written in 16-key strips: both sides stay in cache.
-    for (int j0 = 0; j0 < lk; j0 += 16) {
-      const int j1 = std::min(lk, j0 + 16);
-      for (int d = 0; d < dh; ++d) {
-        float* row = kth + static_cast<size_t>(d) * lk_pad;
-        for (int j = j0; j < j1; ++j) row[j] = k[static_cast<size_t>(j) * ldk + h * dh + d];
-      }
-    }
-    for (int d = 0; d < dh; ++d) {
-      float* row = kth + static_cast<size_t>(d) * lk_pad;
-      std::fill(row + lk, row + lk_pad, 0.0f);
+    for (int j0 = 0; j0 < lk_pad; j0 += 16) {
+      float* panel = kth + static_cast<size_t>(j0 / 64) * dh * 64 + j0 % 64;
+      for (int d = 0; d < dh; ++d)
+        for (int j = j0; j < j0 + 16; ++j)
+          panel[static_cast<size_t>(d) * 64 + (j - j0)] =
+              j < lk ? k[static_cast<size_t>(j) * ldk + h * dh + d] : 0.0f;
     }
     float* vhh = vh + static_cast<size_t>(h) * lk * dh;
     for (int j = 0; j < lk; ++j)

@@ -9,7 +9,7 @@ struct FlashArgs {
   int lq, lk, dh, lk_pad;  // lk_pad: multiple of 64
   const float* q;          // row i, head h at q + i * ldq + h * dh
   int ldq;
-  const float* kt;         // head h: [dh][lk_pad] at kt + h * dh * lk_pad, zero past lk
+  const float* kt;         // head h at kt + h * dh * lk_pad: [lk_pad/64][dh][64], zero past lk
   const float* v;          // row j, head h at v + h * v_head + j * ldv
   int ldv;
   size_t v_head;

@@ -3,7 +3,8 @@
 //
 // For one head and a chunk of query rows: walk the keys in blocks of KB = KV*N; for each group
 // of MR query rows compute the MR x KB score block S = (Q K^T) * scale in registers (K is
-// pre-transposed to [d][lk_pad] so a key block is KV vector loads per d, the Q element a
+// pre-transposed to [lk_pad/64][d][64] so a key block is KV vector loads per d from one
+// contiguous stream, the Q element a
 // broadcast: a GEMM micro-tile), then the online softmax: m' = max(m, rowmax S), P = exp(S - m'),
 // l = l * exp(m - m') + rowsum P, O = O * exp(m - m') + P V (O accumulates in the output rows,
 // MR x DV vectors at a time). Only one MR x KB block of scores exists at any time (on the stack);
@@ -55,7 +56,7 @@ inline void flash_block(const FlashArgs& a, const float* const* qrow, float* con
   for (int r = 0; r < MR; ++r)
     for (int c = 0; c < KV; ++c) acc[r][c] = T::zero();
   for (int d = 0; d < a.dh; ++d) {
-    const float* kd = kt + static_cast<size_t>(d) * a.lk_pad + k0;
+    const float* kd = kt + (static_cast<size_t>(k0 / 64) * a.dh + d) * 64 + k0 % 64;
     V kv[KV];
     for (int c = 0; c < KV; ++c) kv[c] = T::load(kd + c * N);
     for (int r = 0; r < MR; ++r) {

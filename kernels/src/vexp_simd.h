@@ -18,11 +18,12 @@
 #include <limits>
 
 #if defined(__AVX512F__) || defined(__AVX2__)
-// GCC 12 reports a false -Wmaybe-uninitialized inside avx512fintrin.h once its intrinsics are
+// GCC 12 reports a false -W(maybe-)uninitialized inside avx512fintrin.h once its intrinsics are
 // inlined (they pass _mm512_undefined_ps() as the ignored merge source). The pragma covers the
 // intrinsic headers' own lines only; vexp_simd.h is the first to include them in our TUs.
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #include <immintrin.h>
 #pragma GCC diagnostic pop
 #endif
