@@ -123,7 +123,8 @@ def main():
                          f"{p:.3f} | {p / ms(a5):.2f}x | {g5:.1f} | {pk5:.0f}% | {pk2:.0f}% |" if p else
                          f"| {kind} | {name} | {t} | {ms(a5):.3f} | {ms(a2):.3f} | - | - | {g5:.1f} | {pk5:.0f}% | {pk2:.0f}% |")
     lines += ["", "sbae_cross (one memory token) takes the exact lk = 1 shortcut (attention.h): its "
-              "GFLOP/s is effective (nominal 2.5 GMAC), not executed.", "",
+              "GFLOP/s is effective (nominal 2.5 GMAC), not executed; so is that of layer/sbae_decoder, "
+              "which contains it (hence > 100% of peak there).", "",
               "## Sinkhorn 10x10, 1000 iterations, float64 (reg 0.01, tol 1e-9)", "",
               f"Same 64 problems on both sides (bench/sinkhorn_problems.h). Mean loss: POT {pot['mean_loss']:.12f}, "
               f"sinkhorn_log_ref {float(sctx.get('mean_loss_10x10_ref', 'nan')):.12f}.", "",
