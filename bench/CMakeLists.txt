@@ -27,7 +27,9 @@ set(osmi_peer_benches gemm_bench conv_bench)
 
 if(osmi_have_gemm_peers)
   add_library(osmi_bench_eigen STATIC peers/eigen_peer.cpp)
-  target_compile_options(osmi_bench_eigen PRIVATE -march=native)
+  # -march=native: Eigen picks its SIMD at compile time. GCC 12's AVX-512 intrinsic headers warn
+  # falsely (PR 105593) under that flag, and Eigen is a peer, not our code: no -Werror noise from it.
+  target_compile_options(osmi_bench_eigen PRIVATE -march=native -Wno-maybe-uninitialized -Wno-uninitialized)
   target_link_libraries(osmi_bench_eigen PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
 endif()
 
