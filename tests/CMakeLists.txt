@@ -24,6 +24,10 @@ else()
 endif()
 set(OSMI_TEST_DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
 
+# Shared by the no-allocation tests: replaces operator new/delete in the binaries that link it.
+add_library(osmi_test_alloc_counter OBJECT ${CMAKE_CURRENT_SOURCE_DIR}/common/alloc_counter.cpp)
+target_include_directories(osmi_test_alloc_counter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/common)
+
 set(osmi_test_dirs io kernels runtime converter text pipeline darknet ablation paper)
 if(TARGET osmi_image)
   list(APPEND osmi_test_dirs tools)  # CLI tests drive the osmi binary with images (OpenCV)

@@ -40,7 +40,7 @@ endif()
 # Memory contract (no allocation, stays inside output + scratch): its own binary because it
 # replaces the global operator new.
 add_executable(osmi_kernels_contract_test scratch_contract_test.cpp)
-target_link_libraries(osmi_kernels_contract_test PRIVATE osmi_kernels GTest::gtest_main)
+target_link_libraries(osmi_kernels_contract_test PRIVATE osmi_test_alloc_counter osmi_kernels GTest::gtest_main)
 gtest_discover_tests(osmi_kernels_contract_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
 
 # Optimised kernels (GEMM, convolution, thread pool) against the scalar references, every ISA.
@@ -51,7 +51,7 @@ gtest_discover_tests(osmi_kernels_simd_test TEST_PREFIX "kernels." DISCOVERY_TIM
 
 # ThreadPool::run allocates nothing (replaces the global operator new, hence its own binary).
 add_executable(osmi_thread_pool_alloc_test thread_pool_alloc_test.cpp)
-target_link_libraries(osmi_thread_pool_alloc_test PRIVATE osmi_kernels GTest::gtest_main)
+target_link_libraries(osmi_thread_pool_alloc_test PRIVATE osmi_test_alloc_counter osmi_kernels GTest::gtest_main)
 gtest_discover_tests(osmi_thread_pool_alloc_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
 
 # SIMD kernels (vmath, attention, norms, transformer layers, Sinkhorn) against the scalar
@@ -69,5 +69,5 @@ add_test(NAME kernels.gemm_conv_cross_check COMMAND osmi_gemm_conv_cross_check)
 
 # The attention/norm/layer/Sinkhorn kernels allocate nothing (replaces global operator new).
 add_executable(osmi_attention_alloc_test attention_alloc_test.cpp)
-target_link_libraries(osmi_attention_alloc_test PRIVATE osmi_kernels GTest::gtest_main)
+target_link_libraries(osmi_attention_alloc_test PRIVATE osmi_test_alloc_counter osmi_kernels GTest::gtest_main)
 gtest_discover_tests(osmi_attention_alloc_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)

@@ -3,6 +3,8 @@
 // *_scratch_* functions (checked with canary guards on both sides).
 #include <gtest/gtest.h>
 
+#include "alloc_counter.h"
+
 #include <atomic>
 #include <cstdlib>
 #include <new>
@@ -11,26 +13,8 @@
 
 #include "osmi/kernels/reference.h"
 
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-// GCC 12 flags free() on memory from the replaced operator new as mismatched once inlined; the
-// pairing is correct here because both sides of the replacement use malloc/free.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(size_t n) {
-  if (g_counting) ++g_allocations;
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](size_t n) { return operator new(n); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, size_t) noexcept { std::free(p); }
-void operator delete[](void* p, size_t) noexcept { std::free(p); }
-#pragma GCC diagnostic pop
+using osmi::test::g_allocations;
+using osmi::test::g_counting;
 
 namespace k = osmi::kernels;
 

@@ -2,6 +2,8 @@
 // replaces the global operator new. Allocations are counted on every thread (workers included).
 #include <gtest/gtest.h>
 
+#include "alloc_counter.h"
+
 #include <atomic>
 #include <cstdlib>
 #include <new>
@@ -12,24 +14,8 @@
 #include "osmi/kernels/gemm.h"
 #include "osmi/kernels/thread_pool.h"
 
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(size_t n) {
-  if (g_counting) ++g_allocations;
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](size_t n) { return operator new(n); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, size_t) noexcept { std::free(p); }
-void operator delete[](void* p, size_t) noexcept { std::free(p); }
-#pragma GCC diagnostic pop
+using osmi::test::g_allocations;
+using osmi::test::g_counting;
 
 namespace k = osmi::kernels;
 

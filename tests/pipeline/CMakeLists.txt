@@ -5,6 +5,7 @@ foreach(t pipeline_test pipeline_no_alloc_test)
   target_compile_definitions(${t} PRIVATE OSMI_TEST_DATA="${OSMI_TEST_DATA}")
   gtest_discover_tests(${t} TEST_PREFIX "pipeline." DISCOVERY_TIMEOUT 30)
 endforeach()
+target_link_libraries(pipeline_no_alloc_test PRIVATE osmi_test_alloc_counter)
 # The library example must keep working as documented.
 # (Inside `sh -c` CMake adds no emulator, so a cross build spells it out.)
 list(JOIN CMAKE_CROSSCOMPILING_EMULATOR " " osmi_emu)

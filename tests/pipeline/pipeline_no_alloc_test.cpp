@@ -7,45 +7,15 @@
 #include <new>
 #include <unistd.h>
 
+#include "alloc_counter.h"
 #include "convert.h"
 #include "osmi/pipeline.h"
 #include "safetensors.h"
 
-static std::atomic<long> g_allocs{0};
-void* operator new(size_t n) {
-  g_allocs.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](size_t n) { return operator new(n); }
-void* operator new(size_t n, const std::nothrow_t&) noexcept {
-  g_allocs.fetch_add(1, std::memory_order_relaxed);
-  return std::malloc(n ? n : 1);
-}
-void* operator new[](size_t n, const std::nothrow_t& t) noexcept { return operator new(n, t); }
-void* operator new(size_t n, std::align_val_t a) {
-  g_allocs.fetch_add(1, std::memory_order_relaxed);
-  void* p = nullptr;
-  if (posix_memalign(&p, std::max(sizeof(void*), size_t(a)), n ? n : 1) != 0) throw std::bad_alloc();
-  return p;
-}
-void* operator new[](size_t n, std::align_val_t a) { return operator new(n, a); }
-void* operator new(size_t n, std::align_val_t a, const std::nothrow_t&) noexcept {
-  g_allocs.fetch_add(1, std::memory_order_relaxed);
-  void* p = nullptr;
-  return posix_memalign(&p, std::max(sizeof(void*), size_t(a)), n ? n : 1) == 0 ? p : nullptr;
-}
-void* operator new[](size_t n, std::align_val_t a, const std::nothrow_t& t) noexcept { return operator new(n, a, t); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, size_t) noexcept { std::free(p); }
-void operator delete[](void* p, size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, size_t, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, size_t, std::align_val_t) noexcept { std::free(p); }
+using osmi::test::g_allocations;
 
 TEST(PipelineNoAlloc, SteadyStateAllocatesNothing) {
+  osmi::test::g_counting = true;  // count from here on; only deltas are compared
   const std::string dir = OSMI_TEST_DATA "/e2e_tiny/";
   const std::string out = ::testing::TempDir() + "/osmi_pipeline_noalloc_" + std::to_string(getpid()) + ".osmi";
   osmi::convert::ConvertOptions co;
@@ -83,12 +53,12 @@ TEST(PipelineNoAlloc, SteadyStateAllocatesNothing) {
   in.camera[0] = 1;
   osmi::FrameResult r;
   ASSERT_TRUE(p->run(in, &r).ok());
-  const long before = g_allocs.load();
+  const long before = g_allocations.load();
   void* probe = ::operator new(16);  // the counter really counts
   ::operator delete(probe);
-  ASSERT_EQ(g_allocs.load(), before + 1);
-  const long start = g_allocs.load();
+  ASSERT_EQ(g_allocations.load(), before + 1);
+  const long start = g_allocations.load();
   for (int i = 0; i < 150; ++i) ASSERT_TRUE(p->run(in, &r).ok());
-  EXPECT_EQ(g_allocs.load() - start, 0) << "allocations in 150 steady-state frames";
+  EXPECT_EQ(g_allocations.load() - start, 0) << "allocations in 150 steady-state frames";
   EXPECT_EQ(r.cloud_points, 500u);
 }
