@@ -183,7 +183,11 @@ int cmd_run(const std::vector<std::string>& argv) {
   if (po.want_mask) {
     mask.assign(fr.mask, fr.mask + size_t(ow) * oh);
     if (args.has("--mask")) io::write_mask_png(args.str("--mask"), mask, ow, oh);
-    if (args.has("--overlay")) io::write_overlay(args.str("--overlay"), image, mask, xy, "");
+    if (args.has("--overlay")) {
+      // The caption says what was asked: the instruction text when given, else its vector's file.
+      const std::string caption = args.has("--instruction") ? args.str("--instruction") : "h_llp: " + args.str("--llp");
+      io::write_overlay(args.str("--overlay"), image, mask, xy, caption);
+    }
   }
   const double write_ms = ms_since(t_out);
   const double pre_ms = decode_ms + fr.preprocess_ms, post_ms = fr.postprocess_ms + write_ms;
