@@ -12,11 +12,16 @@ jobs="$(nproc)"
 for s in "${stages[@]}"; do
   start=$(date +%s)
   echo "=== test stage: $s ==="
+  # One command per line: `set -e` does not stop on a failing left side of `&&`.
   case "$s" in
-    host)    bash scripts/build.sh release && ctest --preset release -j "$jobs" ;;
-    aarch64) bash scripts/build.sh aarch64 && ctest --preset aarch64 -j "$jobs" ;;
-    armhf)   bash scripts/build.sh armhf && ctest --preset armhf -j "$jobs" ;;
-    asan)    bash scripts/build.sh asan && ctest --preset asan -j "$jobs" ;;
+    host)    bash scripts/build.sh release
+             ctest --preset release -j "$jobs" ;;
+    aarch64) bash scripts/build.sh aarch64
+             ctest --preset aarch64 -j "$jobs" ;;
+    armhf)   bash scripts/build.sh armhf
+             ctest --preset armhf -j "$jobs" ;;
+    asan)    bash scripts/build.sh asan
+             ctest --preset asan -j "$jobs" ;;
     fuzz)    bash scripts/fuzz.sh "${OSMI_FUZZ_SECONDS:-30}" ;;
     *) echo "unknown stage '$s' (host, aarch64, armhf, asan, fuzz)" >&2; exit 2 ;;
   esac

@@ -18,7 +18,7 @@ constexpr int kRowsPerChunk = 48;  // = kFlashMaxRows in flash_impl.h
 int lk_padded(int lk) { return (lk + 63) / 64 * 64; }
 
 // The vector cores need dh to be a whole number of vectors; otherwise the scalar core runs.
-FlashFn flash_for(int dh) {
+FlashFn flash_for([[maybe_unused]] int dh) {  // unused where no vector core exists (armv7)
   switch (active_isa()) {
 #if defined(OSMI_KERNELS_X86)
     case Isa::Avx512:
