@@ -58,6 +58,11 @@ void set_flush_denormals() {
   __asm__ volatile("mrs %0, fpcr" : "=r"(fpcr));
   fpcr |= (1ull << 24);  // FZ
   __asm__ volatile("msr fpcr, %0" : : "r"(fpcr));
+#elif defined(__arm__) && defined(__ARM_FP)
+  uint32_t fpscr;  // 32-bit ARM: FPSCR.FZ (bit 24); NEON arithmetic always flushes
+  __asm__ volatile("vmrs %0, fpscr" : "=r"(fpscr));
+  fpscr |= (1u << 24);
+  __asm__ volatile("vmsr fpscr, %0" : : "r"(fpscr));
 #endif
 }
 

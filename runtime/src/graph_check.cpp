@@ -1,4 +1,5 @@
 // Semantic checks of a verified model FlatBuffer: everything a Session will later trust.
+#include <cstdint>
 #include <algorithm>
 #include <string>
 #include <unordered_set>
@@ -257,6 +258,12 @@ Status check_graph(const fb::Model& m, uint64_t data_size) {
   if (plan->arena_bytes() > (uint64_t{1} << 48)) {
     return invalid("memory plan arena_bytes " + std::to_string(plan->arena_bytes()) +
                    " is implausibly large");
+  }
+  // On 32-bit targets size_t is narrower than the file's u64: a plan that does not fit (with the
+  // over-read pad and alignment) would be truncated into a tiny arena and overrun at run time.
+  if (plan->arena_bytes() > uint64_t(SIZE_MAX / 2)) {
+    return invalid("memory plan arena_bytes " + std::to_string(plan->arena_bytes()) +
+                   " does not fit this platform's address space");
   }
   if (!m.tensors()) return invalid("model has no tensor table");
   const auto& tensors = *m.tensors();
