@@ -2,11 +2,12 @@
 # Sets up a fresh Debian 12 machine, then builds and runs the whole test suite:
 #   host    release build, every test (PyTorch/POT parity runs live when python3-torch imports)
 #   aarch64 cross build, every test under qemu-aarch64 (NEON kernels, dispatch fallback)
-# Usage: scripts/test.sh [stage ...]   (default: host aarch64; also: armhf asan fuzz)
+#   armhf   32-bit ARM (NEON) cross build, every test under qemu-arm
+# Usage: scripts/test.sh [stage ...]   (default: host aarch64 armhf; also: asan fuzz)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 stages=("$@")
-[ ${#stages[@]} -gt 0 ] || stages=(host aarch64)
+[ ${#stages[@]} -gt 0 ] || stages=(host aarch64 armhf)
 bash scripts/setup.sh
 jobs="$(nproc)"
 for s in "${stages[@]}"; do
