@@ -59,6 +59,7 @@ gtest_discover_tests(osmi_thread_pool_alloc_test TEST_PREFIX "kernels." DISCOVER
 add_executable(osmi_kernels_attn_test vmath_test.cpp sinkhorn_simd_test.cpp norm_simd_test.cpp
   attention_simd_test.cpp transformer_simd_test.cpp)
 target_link_libraries(osmi_kernels_attn_test PRIVATE osmi_kernels GTest::gtest_main)
+target_include_directories(osmi_kernels_attn_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/common)
 gtest_discover_tests(osmi_kernels_attn_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 60)
 
 # The same GEMM/conv checks without gtest, so they also run cross-compiled under qemu (see the

@@ -15,6 +15,8 @@
 // O(10%); dropping one key is caught by the core test, whose bound is sharp enough for it).
 #include <gtest/gtest.h>
 
+#include "isa_param.h"
+
 #include <cfloat>
 #include <cmath>
 #include <random>
@@ -40,12 +42,6 @@ std::vector<float> randv(size_t n, uint32_t seed, float amp) {
   return v;
 }
 
-std::vector<k::Isa> isas() {
-  std::vector<k::Isa> out;
-  for (k::Isa i : {k::Isa::Scalar, k::Isa::Avx2, k::Isa::Avx512, k::Isa::Neon})
-    if (k::isa_supported(i)) out.push_back(i);
-  return out;
-}
 
 // Double-precision attention core; also returns the per-head score magnitude A.
 struct CoreRef {
@@ -87,15 +83,7 @@ CoreRef core_ref(int lq, int lk, int e, int heads, const float* q, int ldq, cons
   return r;
 }
 
-class AttentionSimd : public ::testing::TestWithParam<k::Isa> {
- protected:
-  void SetUp() override {
-    prev_ = k::active_isa();  // restored after the test (keeps an OSMI_ISA override in force)
-    ASSERT_TRUE(k::set_isa(GetParam()));
-  }
-  void TearDown() override { k::set_isa(prev_); }
-  k::Isa prev_ = k::Isa::Scalar;
-};
+class AttentionSimd : public osmi::test::IsaParamTest {};
 
 }  // namespace
 
@@ -270,5 +258,5 @@ TEST_P(AttentionSimd, MhaPackedMatchesMhaRef) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Isa, AttentionSimd, ::testing::ValuesIn(isas()),
-                         [](const auto& info) { return std::string(k::isa_name(info.param)); });
+INSTANTIATE_TEST_SUITE_P(Isa, AttentionSimd, ::testing::ValuesIn(osmi::test::supported_isas()),
+                         osmi::test::isa_param_name);

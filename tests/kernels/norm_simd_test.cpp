@@ -6,6 +6,8 @@
 // value, so the bound scales with the output, not with the input's offset.
 #include <gtest/gtest.h>
 
+#include "isa_param.h"
+
 #include <cfloat>
 #include <cmath>
 #include <random>
@@ -28,12 +30,6 @@ std::vector<float> randv(size_t n, uint32_t seed, float lo, float hi) {
   return v;
 }
 
-std::vector<k::Isa> isas() {
-  std::vector<k::Isa> out;
-  for (k::Isa i : {k::Isa::Scalar, k::Isa::Avx2, k::Isa::Avx512, k::Isa::Neon})
-    if (k::isa_supported(i)) out.push_back(i);
-  return out;
-}
 
 // got vs ref with the header's bound; gamma/beta index by channel ch(i).
 template <typename Ch>
@@ -50,15 +46,7 @@ void expect_close(const std::vector<float>& got, const std::vector<float>& ref, 
   std::printf("  worst error / tolerance: %.3f\n", worst);
 }
 
-class NormSimd : public ::testing::TestWithParam<k::Isa> {
- protected:
-  void SetUp() override {
-    prev_ = k::active_isa();  // restored after the test (keeps an OSMI_ISA override in force)
-    ASSERT_TRUE(k::set_isa(GetParam()));
-  }
-  void TearDown() override { k::set_isa(prev_); }
-  k::Isa prev_ = k::Isa::Scalar;
-};
+class NormSimd : public osmi::test::IsaParamTest {};
 
 }  // namespace
 
@@ -113,5 +101,5 @@ TEST_P(NormSimd, GroupNormTokensAndNchwMatchReference) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Isa, NormSimd, ::testing::ValuesIn(isas()),
-                         [](const auto& info) { return std::string(k::isa_name(info.param)); });
+INSTANTIATE_TEST_SUITE_P(Isa, NormSimd, ::testing::ValuesIn(osmi::test::supported_isas()),
+                         osmi::test::isa_param_name);

@@ -5,6 +5,8 @@
 // sums, so its own relative error is larger). float32: |dL| <= 1e-4 (spec §11).
 #include <gtest/gtest.h>
 
+#include "isa_param.h"
+
 #include <cmath>
 #include <random>
 #include <vector>
@@ -58,22 +60,8 @@ void expect_match(const k::SinkhornResult& r, const k::SinkhornResult& s) {
   EXPECT_NEAR(s.marginal_error, r.marginal_error, 1e-6 * r.marginal_error + 1e-15);
 }
 
-std::vector<k::Isa> isas() {
-  std::vector<k::Isa> out;
-  for (k::Isa i : {k::Isa::Scalar, k::Isa::Avx2, k::Isa::Avx512, k::Isa::Neon})
-    if (k::isa_supported(i)) out.push_back(i);
-  return out;
-}
 
-class SinkhornSimd : public ::testing::TestWithParam<k::Isa> {
- protected:
-  void SetUp() override {
-    prev_ = k::active_isa();  // restored after the test (keeps an OSMI_ISA override in force)
-    ASSERT_TRUE(k::set_isa(GetParam()));
-  }
-  void TearDown() override { k::set_isa(prev_); }
-  k::Isa prev_ = k::Isa::Scalar;
-};
+class SinkhornSimd : public osmi::test::IsaParamTest {};
 
 }  // namespace
 
@@ -166,5 +154,5 @@ TEST_P(SinkhornSimd, BatchMatchesReferencePerProblem) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Isa, SinkhornSimd, ::testing::ValuesIn(isas()),
-                         [](const auto& info) { return std::string(k::isa_name(info.param)); });
+INSTANTIATE_TEST_SUITE_P(Isa, SinkhornSimd, ::testing::ValuesIn(osmi::test::supported_isas()),
+                         osmi::test::isa_param_name);

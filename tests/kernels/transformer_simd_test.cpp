@@ -10,6 +10,8 @@
 // Measured: <= 0.6% of that bound.
 #include <gtest/gtest.h>
 
+#include "isa_param.h"
+
 #include <cfloat>
 #include <cmath>
 #include <random>
@@ -85,22 +87,8 @@ void expect_close(const std::vector<float>& got, const std::vector<float>& want,
   std::printf("  worst error / tolerance %.4f (tolerance unit %.2g)\n", worst, unit);
 }
 
-std::vector<k::Isa> isas() {
-  std::vector<k::Isa> out;
-  for (k::Isa i : {k::Isa::Scalar, k::Isa::Avx2, k::Isa::Avx512, k::Isa::Neon})
-    if (k::isa_supported(i)) out.push_back(i);
-  return out;
-}
 
-class TransformerSimd : public ::testing::TestWithParam<k::Isa> {
- protected:
-  void SetUp() override {
-    prev_ = k::active_isa();  // restored after the test (keeps an OSMI_ISA override in force)
-    ASSERT_TRUE(k::set_isa(GetParam()));
-  }
-  void TearDown() override { k::set_isa(prev_); }
-  k::Isa prev_ = k::Isa::Scalar;
-};
+class TransformerSimd : public osmi::test::IsaParamTest {};
 
 }  // namespace
 
@@ -155,5 +143,5 @@ TEST_P(TransformerSimd, DecoderLayerMatchesReference) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Isa, TransformerSimd, ::testing::ValuesIn(isas()),
-                         [](const auto& info) { return std::string(k::isa_name(info.param)); });
+INSTANTIATE_TEST_SUITE_P(Isa, TransformerSimd, ::testing::ValuesIn(osmi::test::supported_isas()),
+                         osmi::test::isa_param_name);

@@ -3,6 +3,8 @@
 // The bounds here are the ones vmath.h documents.
 #include <gtest/gtest.h>
 
+#include "isa_param.h"
+
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -15,12 +17,6 @@ namespace k = osmi::kernels;
 
 namespace {
 
-std::vector<k::Isa> isas() {
-  std::vector<k::Isa> out;
-  for (k::Isa i : {k::Isa::Scalar, k::Isa::Avx2, k::Isa::Avx512, k::Isa::Neon})
-    if (k::isa_supported(i)) out.push_back(i);
-  return out;
-}
 
 // Error of y against the exact value r, in units of the spacing of T at r.
 template <typename T>
@@ -63,15 +59,7 @@ double max_ulp(const std::vector<T>& x, F fn, bool is_exp) {
   return worst;
 }
 
-class Vmath : public ::testing::TestWithParam<k::Isa> {
- protected:
-  void SetUp() override {
-    prev_ = k::active_isa();  // restored after the test (keeps an OSMI_ISA override in force)
-    ASSERT_TRUE(k::set_isa(GetParam()));
-  }
-  void TearDown() override { k::set_isa(prev_); }
-  k::Isa prev_ = k::Isa::Scalar;
-};
+class Vmath : public osmi::test::IsaParamTest {};
 
 }  // namespace
 
@@ -149,5 +137,5 @@ TEST_P(Vmath, EdgeValues) {
   EXPECT_TRUE(std::isnan(yd[8]));
 }
 
-INSTANTIATE_TEST_SUITE_P(Isa, Vmath, ::testing::ValuesIn(isas()),
-                         [](const auto& info) { return std::string(k::isa_name(info.param)); });
+INSTANTIATE_TEST_SUITE_P(Isa, Vmath, ::testing::ValuesIn(osmi::test::supported_isas()),
+                         osmi::test::isa_param_name);
