@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "graph/weight_spec.h"
+#include "osmi/model.h"
 
 namespace osmi::convert {
 namespace {
@@ -37,6 +38,18 @@ Status resolve_config(const st::File& file, const std::string& config_path,
                   "--config was given");
   Status s = graph::parse_config(it->second, out);
   if (!s.ok()) return Status(s.code(), "checkpoint __metadata__ " + s.message());
+  return Status::Ok();
+}
+
+Status resolve_text_encoder(const st::File& file, std::string* out) {
+  out->clear();
+  auto it = file.metadata().find("text_encoder");
+  if (it == file.metadata().end()) return Status::Ok();
+  if (!is_known_text_encoder(it->second))
+    return Status(StatusCode::kInvalidArgument, "checkpoint __metadata__ text_encoder '" + it->second +
+                                                    "' is not a text encoder this runtime knows (known: " +
+                                                    known_text_encoders() + ")");
+  *out = it->second;
   return Status::Ok();
 }
 

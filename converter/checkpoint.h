@@ -15,6 +15,12 @@ namespace osmi::convert {
 Status resolve_config(const st::File& file, const std::string& config_path,
                       graph::ModelConfig* out);
 
+// The offline text encoder named by __metadata__["text_encoder"] (empty when the key is absent:
+// the model then takes h_llp/h_vci vectors only). A name the runtime does not implement
+// (osmi/model.h kKnownTextEncoders) is an error naming it and the known ones. Other metadata keys
+// stay ignored, as before (writers add their own, e.g. "format": "pt").
+Status resolve_text_encoder(const st::File& file, std::string* out);
+
 // Compares the file with expected_weights(config): missing, unexpected, mis-shaped and
 // wrongly typed tensors are all listed; F32/F16/BF16 are converted to float32; any non-finite
 // value is rejected naming the key. `*.bn.num_batches_tracked` (I64 scalar) is optional and

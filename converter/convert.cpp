@@ -46,11 +46,13 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
 
   // With --weights the checkpoint is always fully checked, even for --plan-only.
   const bool read_weights = !o.weights.empty();
+  std::string text_encoder;
   if (read_weights) {
     st::File file;
     Status s = st::File::open(o.weights, &file);
     if (!s.ok()) return s;
     if (!(s = resolve_config(file, o.config, &config)).ok()) return s;
+    if (!(s = resolve_text_encoder(file, &text_encoder)).ok()) return Status(s.code(), o.weights + ": " + s.message());
     if (!(s = read_checkpoint(file, config, &weights)).ok())
       return Status(s.code(), o.weights + ": " + s.message());
   } else {
@@ -90,6 +92,7 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
   sum.lower_bound_bytes = plan.lower_bound_bytes;
   sum.ops = g.ops.size();
   sum.tensors = g.tensors.size();
+  sum.text_encoder = text_encoder;
   for (const graph::Tensor& t : g.tensors)
     if (t.kind == graph::TensorKind::Weight)
       sum.weights_bytes = format::align_up(sum.weights_bytes, format::kDataAlignment) + t.bytes();
@@ -97,7 +100,7 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
 
   if (!o.plan_only) {
     SerializedModel model;
-    if (!(s = serialize_model(g, lifetimes, plan, &model)).ok()) return s;
+    if (!(s = serialize_model(g, lifetimes, plan, &model, text_encoder)).ok()) return s;
     if (!(s = write_container(o.output, model.flatbuffer.data(), model.flatbuffer.size(),
                               model.data.data(), model.data.size())).ok())
       return s;
@@ -117,7 +120,8 @@ std::string summary_line(const ConvertOptions& o, const ConvertSummary& s) {
   return "osmi-convert: " + head + ": " + grouped(s.params) + " params, " + grouped(s.macs) +
          " MACs, " + std::to_string(s.ops) + " ops, arena " + grouped(s.arena_bytes) +
          " B vs lower bound " + grouped(s.lower_bound_bytes) + " B (" + ratio + "x), weights " +
-         grouped(s.weights_bytes) + " B";
+         grouped(s.weights_bytes) + " B" +
+         (s.text_encoder.empty() ? "" : ", text encoder " + s.text_encoder);
 }
 
 }  // namespace osmi::convert

@@ -30,6 +30,7 @@ struct ConvertSummary {
   uint64_t file_bytes = 0;
   size_t ops = 0;
   size_t tensors = 0;
+  std::string text_encoder;  // recorded offline text encoder; empty = none
 };
 
 // Plans the graph's arena and checks the plan with the independent overlap checker.

@@ -78,7 +78,7 @@ Offset<f::ModelConfig> config(FlatBufferBuilder& b, const graph::ModelConfig& c)
 }  // namespace
 
 Status serialize_model(const graph::Graph& g, const GraphLifetimes& lifetimes,
-                       const ArenaPlan& plan, SerializedModel* out) {
+                       const ArenaPlan& plan, SerializedModel* out, const std::string& text_encoder) {
   if (!g.has_weight_data)
     return Status(StatusCode::kInvalidArgument,
                   "writer: the graph was built without weights (plan-only) and cannot be written");
@@ -124,7 +124,8 @@ Status serialize_model(const graph::Graph& g, const GraphLifetimes& lifetimes,
                                        static_cast<uint32_t>(plan.alignment));
   const auto root = f::CreateModelDirect(b, format::kSchemaVersion, kProducer, cfg, &tensors, &ops,
                                          &g.inputs, &g.outputs, mem, g.param_count,
-                                         graph::graph_macs(g));
+                                         graph::graph_macs(g),
+                                         text_encoder.empty() ? nullptr : text_encoder.c_str());
   f::FinishModelBuffer(b, root);
   s.flatbuffer.assign(b.GetBufferPointer(), b.GetBufferPointer() + b.GetSize());
   *out = std::move(s);

@@ -19,8 +19,10 @@ struct SerializedModel {
 };
 
 // `lifetimes` and `plan` cover the arena tensors (graph_lifetimes order). A graph without weight
-// data (plan-only) cannot be serialised.
+// data (plan-only) cannot be serialised. `text_encoder` is recorded as Model.text_encoder when
+// non-empty (the caller has checked it against the known names).
 Status serialize_model(const graph::Graph& g, const GraphLifetimes& lifetimes,
-                       const ArenaPlan& plan, SerializedModel* out);
+                       const ArenaPlan& plan, SerializedModel* out,
+                       const std::string& text_encoder = "");
 
 }  // namespace osmi::convert

@@ -16,6 +16,18 @@
 
 namespace osmi {
 
+bool is_known_text_encoder(std::string_view name) {
+  for (std::string_view k : kKnownTextEncoders)
+    if (k == name) return true;
+  return false;
+}
+
+std::string known_text_encoders() {
+  std::string out;
+  for (std::string_view k : kKnownTextEncoders) out += (out.empty() ? "" : ", ") + std::string(k);
+  return out;
+}
+
 struct Model::Impl {
   // Mapping owned by this model (load); null for from_buffer.
   void* mapping = nullptr;
@@ -90,6 +102,12 @@ Status Model::Impl::verify(const unsigned char* img, size_t size, const LoadOpti
   OSMI_RETURN_IF_ERROR(detail::check_container(img, size, options.verify_checksum, &view));
   const fb::Model& root = *view.root;
   OSMI_RETURN_IF_ERROR(detail::check_graph(root, view.header.data_size));
+  // A model trained with a text encoder this build lacks would embed texts wrongly; refuse it
+  // here rather than at the first text.
+  if (root.text_encoder() && root.text_encoder()->size() > 0 &&
+      !is_known_text_encoder(root.text_encoder()->string_view()))
+    return Status(StatusCode::kInvalidModel, "model needs text encoder '" + root.text_encoder()->str() +
+                                                 "', this runtime knows: " + known_text_encoders());
   image = img;
   image_size = size;
   const uint64_t align = std::max<uint64_t>(root.plan()->alignment(), format::kArenaAlignment);
@@ -108,6 +126,11 @@ const unsigned char* Model::data_section() const { return impl_->view.data; }
 size_t Model::data_size() const { return static_cast<size_t>(impl_->view.header.data_size); }
 size_t Model::file_size() const { return impl_->image_size; }
 size_t Model::arena_bytes() const { return impl_->arena_bytes; }
+
+std::string_view Model::text_encoder() const {
+  const auto* t = impl_->view.root->text_encoder();
+  return t ? t->string_view() : std::string_view();
+}
 
 int Model::find_tensor(std::string_view name) const {
   const auto it = impl_->tensor_index.find(name);

@@ -56,6 +56,9 @@ int cmd_info(const std::vector<std::string>& argv) {
       {"file_bytes", model->file_size()},
       {"schema_version", g.schema_version()},
       {"producer", g.producer() ? g.producer()->str() : ""},
+      // null when the model has no text encoder (it then takes h_llp/h_vci vectors only)
+      {"text_encoder", model->text_encoder().empty() ? nlohmann::json(nullptr)
+                                                     : nlohmann::json(std::string(model->text_encoder()))},
       {"config", {{"H", c->height()}, {"W", c->width()}, {"w0", c->w0()}, {"d_sbae", c->d_sbae()},
                   {"d", c->d()}, {"N_q", c->n_q()}, {"use_vci", c->use_vci()},
                   {"use_ova", c->use_ova()}, {"use_seg", c->use_seg()},
@@ -83,6 +86,8 @@ int cmd_info(const std::vector<std::string>& argv) {
   std::printf("%s: %s, schema v%u\n", path.c_str(), j["producer"].get<std::string>().c_str(), g.schema_version());
   std::printf("config       %dx%d  w0=%d  d_sbae=%d  d=%d  N_q=%d  vci=%d ova=%d seg=%d\n", c->width(),
               c->height(), c->w0(), c->d_sbae(), c->d(), c->n_q(), c->use_vci(), c->use_ova(), c->use_seg());
+  std::printf("text encoder %s\n", model->text_encoder().empty() ? "none (needs h_llp/h_vci vectors)"
+                                                               : std::string(model->text_encoder()).c_str());
   std::printf("ops          %u   tensors %u\n", g.ops()->size(), g.tensors()->size());
   std::printf("parameters   %llu (checkpoint), %llu weight scalars after BN folding\n",
               (unsigned long long)g.param_count(), (unsigned long long)weight_scalars(g));

@@ -10,5 +10,6 @@ int cmd_info(const std::vector<std::string>& args);
 int cmd_ot(const std::vector<std::string>& args);
 int cmd_run(const std::vector<std::string>& args);
 int cmd_bench(const std::vector<std::string>& args);
+int cmd_eval(const std::vector<std::string>& args);
 
 }  // namespace osmi::cli

@@ -1,4 +1,4 @@
-// osmi: info | run | ot (spec §16). Every failure is one line on stderr and a non-zero exit.
+// osmi: info | run | ot | bench | eval (spec §16). Every failure is one line on stderr and a non-zero exit.
 #include <cstdio>
 #include <exception>
 #include <string>
@@ -11,11 +11,13 @@ void usage() {
   std::fprintf(stderr,
                "usage: osmi <command> [options]\n"
                "  info M.osmi [--json]\n"
-               "  run --model M.osmi --image IMG.png [--seg SEG.png] --llp H.npy [--vci H.npy]\n"
-               "      [--ova FEATS.npy] [--threads N] [--budget-ms B] [--mask OUT.png] [--overlay OUT.png] [--json]\n"
+               "  run --model M.osmi --image IMG.png [--seg SEG.png] (--llp H.npy | --instruction TEXT)\n"
+               "      [--vci H.npy | --description TEXT] [--ova FEATS.npy | --points CLOUD.ply --camera X,Y,Z]\n"
+               "      [--threads N] [--budget-ms B] [--mask OUT.png] [--overlay OUT.png] [--json]\n"
                "  ot --source S.npy --target T.npy [--reg E] [--max-iters N] [--tol T] [--json]\n"
                "  bench --model M.osmi [--iters N] [--warmup N] [--threads N] [--budget-ms B] [--rate HZ] [--json]\n"
-               "        [--reference-kernels] [--pin]\n");
+               "        [--reference-kernels] [--pin]\n"
+               "  eval --model M.osmi --dataset DIR [--threads N] [--json]\n");
 }
 }  // namespace
 
@@ -35,7 +37,8 @@ int main(int argc, char** argv) {
     if (cmd == "run") return osmi::cli::cmd_run(args);
     if (cmd == "ot") return osmi::cli::cmd_ot(args);
     if (cmd == "bench") return osmi::cli::cmd_bench(args);
-    std::fprintf(stderr, "osmi: unknown command '%s' (try: info, run, ot, bench)\n", cmd.c_str());
+    if (cmd == "eval") return osmi::cli::cmd_eval(args);
+    std::fprintf(stderr, "osmi: unknown command '%s' (try: info, run, ot, bench, eval)\n", cmd.c_str());
     return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "osmi %s: %s\n", cmd.c_str(), e.what());

@@ -12,6 +12,12 @@
 namespace osmi {
 namespace fb { struct Model; }
 
+// Text encoders this runtime implements (text_embedder.h), by the name a model records in its
+// `text_encoder` field: the one list the converter and the loader check names against.
+inline constexpr std::string_view kKnownTextEncoders[] = {"osmi-hash-v1"};
+bool is_known_text_encoder(std::string_view name);
+std::string known_text_encoders();  // the names, comma-separated, for error messages
+
 struct LoadOptions {
   // Verify the whole-file XXH64 checksum (reads every byte once). Skip only for a file that was
   // verified before and cannot have changed.
@@ -38,6 +44,9 @@ class Model {
   // Bytes a Session needs for its arena (plan + overread pad), rounded to the alignment.
   size_t arena_bytes() const;
   int find_tensor(std::string_view name) const;  // -1 when absent
+  // The offline text encoder the model was trained with (one of kKnownTextEncoders; load refuses
+  // any other name), or empty when the model has none and needs h_llp/h_vci vectors.
+  std::string_view text_encoder() const;
 
  private:
   Model();
