@@ -449,6 +449,10 @@ def generate_sample(split: str, seed: int, index: int, p_single: float = 0.0) ->
                          "polygon": gt_polygon(o["outline"], mask_centroid(o["mask"]))} for o in in_frame],
             "target_index": in_frame.index(t), "num_objects": n_in, "reference_in_frame": not oof,
             "expression": {k: v for k, v in expr.items()},
+            # the resolver's view of the scene (every object, in frame or not), for checks; not written to disk
+            "scene_objects": [{k: o[k] for k in ("category", "colour", "cx", "cy", "world", "in_frame")}
+                              for o in objs],
+            "scene_target": target,
         }
     raise RuntimeError(f"synth_data: no valid scene after 100 tries (split {split}, seed {seed}, index {index})")
 
@@ -543,11 +547,15 @@ def load_dataset(ds_dir: str) -> List[Dict]:
         raise ValueError(f"{path}: cannot read dataset ({exc})") from None
     if meta.get("format") != FORMAT:
         raise ValueError(f"{path}: format is {meta.get('format')!r}, expected {FORMAT!r}")
+    def png(rel: str, mode: str) -> np.ndarray:
+        with Image.open(os.path.join(ds_dir, rel)) as im:
+            return np.asarray(im.convert(mode))
+
     out = []
     for s in meta["samples"]:
-        rgb = lambda k: np.asarray(Image.open(os.path.join(ds_dir, s[k])).convert("RGB"))  # noqa: E731
+        rgb = lambda k: png(s[k], "RGB")  # noqa: E731
         xyz, feats = read_ply(os.path.join(ds_dir, s["points"]), meta["d_os"])
-        mask = np.asarray(Image.open(os.path.join(ds_dir, s["gt_mask"])).convert("L")) > 127
+        mask = png(s["gt_mask"], "L") > 127
         out.append(dict(s, image=rgb("image"), seg=rgb("seg"), mask=mask, xyz=xyz, feats=feats,
                         gt_polygon=np.asarray(s["gt_polygon"], np.float64)))
     return out
