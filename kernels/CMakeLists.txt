@@ -4,6 +4,10 @@
 #   __avx512.cpp  is compiled with AVX-512 F/BW/VL/DQ + FMA,
 #   __avx2.cpp    with AVX2 + FMA,
 #   __neon.cpp    only for ARM targets (NEON is baseline on aarch64; -mfpu=neon on armhf).
+#   __neon_dotprod.cpp  aarch64 only, -march=armv8.2-a+dotprod (SDOT), this file alone;
+#   __neon_fp16fml.cpp  aarch64 only, -march=armv8.2-a+fp16fml (FMLAL), this file alone.
+#   Their functions are reached only while dispatch.h's arm_features_active() reports the
+#   extension, so the binary as a whole still runs on an ARMv8.0 CPU (Cortex-A53).
 # Everything else is baseline code. Which variant runs is decided at run time (dispatch.h), so
 # one binary serves CPUs with and without AVX-512.
 file(GLOB OSMI_KERNEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
@@ -32,6 +36,12 @@ foreach(src ${OSMI_KERNEL_SOURCES})
     if(osmi_is_x86)
       list(APPEND OSMI_KERNEL_BUILD_SOURCES ${src})
       set_source_files_properties(${src} PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma;-mf16c${osmi_simd_quirks}")
+    endif()
+  elseif(src MATCHES "__neon_(dotprod|fp16fml)\\.cpp$")
+    set(osmi_ext ${CMAKE_MATCH_1})  # saved: the next MATCHES overwrites CMAKE_MATCH_1
+    if(osmi_is_arm AND CMAKE_SYSTEM_PROCESSOR MATCHES "aarch64|arm64")
+      list(APPEND OSMI_KERNEL_BUILD_SOURCES ${src})
+      set_source_files_properties(${src} PROPERTIES COMPILE_OPTIONS "-march=armv8.2-a+${osmi_ext}")
     endif()
   elseif(src MATCHES "__neon\\.cpp$")
     if(osmi_is_arm)

@@ -63,6 +63,7 @@ CpuFeatures detect() {
   f.neon = hw & HWCAP_ASIMD;
   f.asimddp = hw & HWCAP_ASIMDDP;
   f.fphp = (hw & HWCAP_FPHP) && (hw & HWCAP_ASIMDHP);
+  f.asimdfhm = hw & HWCAP_ASIMDFHM;
 #else
   const unsigned long hw = getauxval(AT_HWCAP);
   f.neon = hw & (1ul << 12);  // HWCAP_NEON on 32-bit ARM
@@ -95,6 +96,33 @@ Isa initial_isa() {
     }
   }
   return best;
+}
+
+unsigned detect_arm_features(const CpuFeatures& f) {
+  if (!f.neon) return 0;
+  return (f.asimddp ? kArmDotProd : 0u) | (f.fphp ? kArmFp16 : 0u) |
+         (f.asimdfhm && f.fphp ? kArmFhm : 0u);
+}
+
+std::atomic<int> g_arm_allowed{-1};
+
+unsigned initial_arm_features() {
+  const unsigned det = arm_features_detected();
+  if (const char* env = std::getenv("OSMI_ARM_FEATURES"); env && *env) {
+    unsigned want;
+    char have[32];
+    format_arm_features(det, have, sizeof have);
+    if (!parse_arm_features(env, &want)) {
+      std::fprintf(stderr, "osmi: ignoring OSMI_ARM_FEATURES=%s (expected none, all or a comma list of dotprod, fp16, fhm)\n", env);
+    } else if (want == kArmAllFeatures) {
+      return det;  // "all" means whatever this CPU has
+    } else if (want & ~det) {
+      std::fprintf(stderr, "osmi: ignoring OSMI_ARM_FEATURES=%s: this CPU reports only %s\n", env, have);
+    } else {
+      return want;
+    }
+  }
+  return det;
 }
 
 }  // namespace
@@ -131,6 +159,62 @@ bool set_isa(Isa isa) {
   if (!isa_supported(isa)) return false;
   g_active.store(static_cast<int>(isa), std::memory_order_release);
   return true;
+}
+
+unsigned arm_features_detected() {
+  static const unsigned d = detect_arm_features(cpu_features());
+  return d;
+}
+
+unsigned arm_features_active() {
+  if (active_isa() != Isa::Neon) return 0;
+  int v = g_arm_allowed.load(std::memory_order_acquire);
+  if (v < 0) {
+    int init = static_cast<int>(initial_arm_features());
+    g_arm_allowed.compare_exchange_strong(v, init, std::memory_order_acq_rel);
+    v = g_arm_allowed.load(std::memory_order_acquire);
+  }
+  return static_cast<unsigned>(v);
+}
+
+bool set_arm_features(unsigned mask) {
+  if (mask & ~arm_features_detected()) return false;
+  g_arm_allowed.store(static_cast<int>(mask), std::memory_order_release);
+  return true;
+}
+
+bool parse_arm_features(const char* text, unsigned* out) {
+  if (!text || !*text) return false;
+  if (!std::strcmp(text, "none")) { *out = 0; return true; }
+  if (!std::strcmp(text, "all")) { *out = kArmAllFeatures; return true; }
+  unsigned mask = 0;
+  const char* p = text;
+  for (;;) {
+    const char* end = std::strchr(p, ',');
+    const size_t len = end ? size_t(end - p) : std::strlen(p);
+    auto is = [&](const char* w) { return std::strlen(w) == len && !std::strncmp(p, w, len); };
+    if (is("dotprod")) mask |= kArmDotProd;
+    else if (is("fp16")) mask |= kArmFp16;
+    else if (is("fhm")) mask |= kArmFhm;
+    else return false;
+    if (!end) break;
+    p = end + 1;
+  }
+  *out = mask;
+  return true;
+}
+
+void format_arm_features(unsigned mask, char* buf, unsigned size) {
+  if (!buf || size == 0) return;
+  buf[0] = '\0';
+  if (!(mask & kArmAllFeatures)) {
+    std::snprintf(buf, size, "none");
+    return;
+  }
+  std::snprintf(buf, size, "%s%s%s%s%s", (mask & kArmDotProd) ? "dotprod" : "",
+                (mask & kArmDotProd) && (mask & (kArmFp16 | kArmFhm)) ? "," : "",
+                (mask & kArmFp16) ? "fp16" : "", (mask & kArmFp16) && (mask & kArmFhm) ? "," : "",
+                (mask & kArmFhm) ? "fhm" : "");
 }
 
 bool parse_isa(const char* name, Isa* out) {

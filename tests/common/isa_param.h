@@ -31,4 +31,49 @@ class IsaParamTest : public ::testing::TestWithParam<kernels::Isa> {
   kernels::Isa prev_ = kernels::Isa::Scalar;
 };
 
+// An ISA plus a set of optional aarch64 extensions (dispatch.h: kArmDotProd, ...), for kernels
+// with extension-specific paths. Every supported ISA with no extension, and on an ARM CPU that
+// reports some, Neon with all of them: so a qemu run with -cpu max covers SDOT and its NEON
+// fallback, and -cpu cortex-a53 only the fallback.
+struct IsaVariant {
+  kernels::Isa isa;
+  unsigned arm = 0;
+};
+
+inline std::vector<IsaVariant> supported_isa_variants() {
+  std::vector<IsaVariant> out;
+  for (kernels::Isa i : supported_isas()) out.push_back({i, 0});
+  if (kernels::isa_supported(kernels::Isa::Neon) && kernels::arm_features_detected())
+    out.push_back({kernels::Isa::Neon, kernels::arm_features_detected()});
+  return out;
+}
+
+inline std::string isa_variant_name(const ::testing::TestParamInfo<IsaVariant>& info) {
+  std::string s = kernels::isa_name(info.param.isa);
+  if (info.param.arm) {
+    char buf[32];
+    kernels::format_arm_features(info.param.arm, buf, sizeof buf);
+    for (char* c = buf; *c; ++c)
+      if (*c == ',') *c = '_';
+    s += std::string("_") + buf;
+  }
+  return s;
+}
+
+class IsaVariantTest : public ::testing::TestWithParam<IsaVariant> {
+ protected:
+  void SetUp() override {
+    prev_ = kernels::active_isa();
+    prev_arm_ = kernels::arm_features_active();
+    ASSERT_TRUE(kernels::set_isa(GetParam().isa));
+    ASSERT_TRUE(kernels::set_arm_features(GetParam().arm));
+  }
+  void TearDown() override {
+    kernels::set_isa(prev_);
+    kernels::set_arm_features(prev_arm_);
+  }
+  kernels::Isa prev_ = kernels::Isa::Scalar;
+  unsigned prev_arm_ = 0;
+};
+
 }  // namespace osmi::test
