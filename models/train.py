@@ -147,6 +147,7 @@ class Trainer:
         self.sched = torch.optim.lr_scheduler.LambdaLR(self.opt, lambda s: lr_factor(s, steps))
         self.step = 0
         self.best = (-1.0, -1, None)   # (val mIoU, step, state_dict)
+        self.best_paths: List[str] = []  # where the current branch's best checkpoint is written
 
     def snapshot(self) -> dict:
         return copy.deepcopy({"model": self.model.state_dict(), "opt": self.opt.state_dict(),
@@ -167,6 +168,8 @@ class Trainer:
         is_best = res["miou"] > self.best[0]
         if is_best:
             self.best = (res["miou"], self.step, copy.deepcopy(self.model.state_dict()))
+            for path in self.best_paths:  # on disk at once, so an interrupted run still leaves its best models
+                save_checkpoint(self.cfg, self.best[2], path)
         self.log.val(step=self.step, branch=branch, miou=res["miou"], p50=res["p50"], p70=res["p70"], best=is_best)
 
     def run(self, until: int, phase: str, branch: str) -> None:
@@ -235,23 +238,22 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     switch = args.steps if args.l1_only else int(round((1.0 - PML_FRACTION) * args.steps))
     print(f"train: {args.steps} steps, seed {args.seed}, switch to PML at {switch}, "
           f"{'L1-only' if args.l1_only else 'main + L1-only ablation'}", flush=True)
-    files = {}
+    files = {"l1only": os.path.join(args.out, "demo_l1only.safetensors")}
     if args.l1_only:
+        tr.best_paths = [files["l1only"]]
         tr.run(args.steps, "l1", "l1only")
-        files["l1only"] = os.path.join(args.out, "demo_l1only.safetensors")
-        save_checkpoint(cfg, tr.best[2], files["l1only"])
         summary = {"l1only": {"best_val_miou": tr.best[0], "best_step": tr.best[1]}}
     else:
+        files["main"] = os.path.join(args.out, "demo.safetensors")
+        tr.best_paths = [files["main"], files["l1only"]]
         tr.run(switch, "l1", "shared")
         snap = tr.snapshot()
+        tr.best_paths = [files["main"]]
         tr.run(args.steps, "pml", "main")
-        files["main"] = os.path.join(args.out, "demo.safetensors")
-        save_checkpoint(cfg, tr.best[2], files["main"])
         summary = {"main": {"best_val_miou": tr.best[0], "best_step": tr.best[1]}}
         tr.restore(snap)
+        tr.best_paths = [files["l1only"]]
         tr.run(args.steps, "l1", "l1only")
-        files["l1only"] = os.path.join(args.out, "demo_l1only.safetensors")
-        save_checkpoint(cfg, tr.best[2], files["l1only"])
         summary["l1only"] = {"best_val_miou": tr.best[0], "best_step": tr.best[1]}
     log.curve["summary"] = dict(summary, steps=args.steps, seed=args.seed, switch=switch,
                                 wall_s=round(log.wall(), 1))
