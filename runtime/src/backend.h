@@ -1,10 +1,12 @@
 // Backend seam: the graph code (Model, Session) knows nothing about how ops execute. A backend
 // binds the verified op list to one arena once (prepare) and then executes it (run). The CPU
 // backend (cpu_backend.cpp) calls the optimized packed kernels, or the scalar reference kernels
-// when asked to (bisecting); a CUDA backend would implement the same interface.
+// when asked to (bisecting); the CUDA backend (cuda/cuda_backend.cpp, built with OSMI_CUDA=ON)
+// implements the same interface on a device arena.
 #pragma once
 #include <cstddef>
 #include <memory>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -20,6 +22,7 @@ namespace osmi::detail {
 struct BackendOptions {
   bool reference = false;               // scalar reference kernels instead of the packed ones
   kernels::ThreadPool* pool = nullptr;  // null: one thread (the caller's)
+  bool cuda_tf32 = true;                // CUDA: TF32 tensor cores for GEMMs/convs (else FP32)
 };
 
 class Backend {
@@ -38,13 +41,21 @@ class Backend {
   virtual size_t converted_weight_bytes() const = 0;
   // Those allocations as (address, bytes), for mlock and pre-faulting.
   virtual std::vector<std::pair<void*, size_t>> owned_regions() const = 0;
+  // The device the ops run on (kCpu or kCuda; never kAuto).
+  virtual Device device() const { return Device::kCpu; }
 };
 
 std::unique_ptr<Backend> make_cpu_backend();
 
-// The one place that maps a Device to a backend: kCpu and kAuto give the CPU backend;
-// kCuda is kUnimplemented until a CUDA backend is compiled in (it would be added here only).
-Status make_backend(Device device, std::unique_ptr<Backend>* out);
+// The one place that maps a Device to a backend (defined in cpu_backend.cpp). kCpu: the CPU
+// backend. kCuda: the CUDA backend when built (OSMI_HAVE_CUDA) and a device is visible, else an
+// error ("CUDA backend not built" / "no CUDA device visible: <cudaGetErrorString>"). kAuto: CUDA
+// when available, else the CPU backend. `note` (nullable) gets a line saying what was picked
+// and, for kAuto, why.
+Status make_backend(Device device, std::unique_ptr<Backend>* out, std::string* note = nullptr);
+#ifdef OSMI_HAVE_CUDA
+Status make_cuda_backend(Device device, std::unique_ptr<Backend>* out, std::string* note);
+#endif
 
 // Pointer resolution shared by every backend; indices and offsets were verified at load.
 inline const float* weight_data(const Model& model, int tensor) {

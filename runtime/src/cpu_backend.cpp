@@ -566,11 +566,15 @@ Status CpuBackend::run(RunStats* stats) {
 
 std::unique_ptr<Backend> make_cpu_backend() { return std::make_unique<CpuBackend>(); }
 
-Status make_backend(Device device, std::unique_ptr<Backend>* out) {
+Status make_backend(Device device, std::unique_ptr<Backend>* out, std::string* note) {
+#ifdef OSMI_HAVE_CUDA
+  if (device == Device::kCuda || device == Device::kAuto) return make_cuda_backend(device, out, note);
+#endif
   switch (device) {
     case Device::kCpu:
-    case Device::kAuto:  // the CPU backend is the only one built
+    case Device::kAuto:
       *out = make_cpu_backend();
+      if (note) *note = device == Device::kAuto ? "auto: CUDA backend not built; running on the CPU" : "CPU";
       return Status::Ok();
     case Device::kCuda:
       return Status(StatusCode::kUnimplemented, "CUDA backend not built");

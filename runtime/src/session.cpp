@@ -81,6 +81,7 @@ struct Session::Impl {
   std::unique_ptr<kernels::ThreadPool> pool;
   std::unique_ptr<detail::Backend> backend;
   WarmupStats warmup;
+  std::string device_note;  // make_backend's line on which device runs the ops
 
   ~Impl() {
     // Unlock what this session locked and will free (weights stay locked: see session.h).
@@ -131,7 +132,7 @@ Status Session::create(const Model& model, const SessionOptions& options,
   std::unique_ptr<Session> s(new Session());
   Impl& impl = *s->impl_;
   impl.options = options;
-  OSMI_RETURN_IF_ERROR(detail::make_backend(options.device, &impl.backend));
+  OSMI_RETURN_IF_ERROR(detail::make_backend(options.device, &impl.backend, &impl.device_note));
   impl.model = &model;
   const size_t need = model.arena_bytes();
   impl.arena_alignment =
@@ -173,6 +174,7 @@ Status Session::create(const Model& model, const SessionOptions& options,
   detail::BackendOptions bo;
   bo.reference = options.reference_kernels;
   bo.pool = impl.pool.get();
+  bo.cuda_tf32 = options.cuda_precision == CudaPrecision::kTf32;
   OSMI_RETURN_IF_ERROR(impl.backend->prepare(model, impl.arena, bo));
 
   if (options.prefault) {
@@ -282,6 +284,8 @@ int Session::threads() const { return impl_->options.threads; }
 bool Session::reference_kernels() const { return impl_->options.reference_kernels; }
 const WarmupStats& Session::warmup_stats() const { return impl_->warmup; }
 const Model& Session::model() const { return *impl_->model; }
+Device Session::device() const { return impl_->backend->device(); }
+const std::string& Session::device_note() const { return impl_->device_note; }
 
 const char* stage_name(int stage) {
   static constexpr const char* kNames[kNumStages] = {

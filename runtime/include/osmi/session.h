@@ -13,6 +13,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <string_view>
 
 #include "osmi/model.h"
@@ -21,9 +22,15 @@
 namespace osmi {
 
 enum class Device { kCpu = 0, kCuda = 1, kAuto = 2 };
+// CUDA backend arithmetic for convolutions and GEMMs (docs/cuda.md): TF32 tensor cores with FP32
+// accumulation, or FP32 CUDA cores. Every other op is FP32 (Sinkhorn float64) in both.
+enum class CudaPrecision { kTf32 = 0, kFp32 = 1 };
 
 struct SessionOptions {
+  // kAuto: CUDA when the backend is built and a device is visible, else the CPU; device() and
+  // device_note() say which was picked and why.
   Device device = Device::kCpu;
+  CudaPrecision cuda_precision = CudaPrecision::kTf32;
   // Caller-provided arena (TFLite Micro style): must be 64-byte aligned and at least
   // Model::arena_bytes(); else create() fails with "need N bytes, have M". Null: Session owns one.
   void* arena = nullptr;
@@ -105,6 +112,8 @@ class Session {
   int threads() const;
   bool reference_kernels() const;
   const WarmupStats& warmup_stats() const;
+  Device device() const;                   // the backend's device: kCpu or kCuda
+  const std::string& device_note() const;  // e.g. "auto: no CUDA device visible (...); running on the CPU"
   const Model& model() const;
 
  private:
