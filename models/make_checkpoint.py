@@ -1,7 +1,7 @@
 """Write a random-weight OSMI-3D checkpoint (safetensors, spec §6.3) for conversion and parity tests.
 
     /usr/bin/python3 models/make_checkpoint.py --config {paper,demo,tiny,PATH} --seed S \
-        [--dtype f32|f16|bf16] [--calib-batch N] -o OUT.safetensors
+        [--dtype f32|f16|bf16] [--calib-batch N] [--text-encoder NAME] -o OUT.safetensors
 
 Why the weights look the way they do:
 * Convs are He-scaled (std sqrt(2/fan_in), LeakyReLU), Linears std 1/sqrt(fan_in), so the transformer
@@ -16,7 +16,9 @@ Why the weights look the way they do:
 * OTVP attention q/k weights get a gain of 2 and the vertex head is recentred and rescaled on the same
   calibration input (see _calibrate_vertex_head), so the 10 vertices are spread over (0,1)^2, the mask
   is not empty, and the output depends on the input.
-* num_batches_tracked is stored as I64 0; the config JSON goes into __metadata__["config"].
+* num_batches_tracked is stored as I64 0; the config JSON goes into __metadata__["config"], and
+  --text-encoder NAME (e.g. osmi-hash-v1, text_embed.py) into __metadata__["text_encoder"], which the
+  converter records in the model so that `osmi run --instruction TEXT` can embed texts (it checks NAME).
 """
 from __future__ import annotations
 
@@ -140,9 +142,12 @@ def build_random_state(cfg: Config, seed: int, calib_batch: int = CALIB_BATCH) -
     return model.state_dict()
 
 
-def write_checkpoint(cfg: Config, state: dict, path: str, dtype: str = "F32") -> None:
+def write_checkpoint(cfg: Config, state: dict, path: str, dtype: str = "F32", text_encoder: str = None) -> None:
     specs = [(n, "I64" if t.dtype == torch.int64 else dtype, list(t.shape)) for n, t in state.items()]
-    write_streaming(path, specs, lambda n: state[n], {"config": cfg.to_json()})
+    meta = {"config": cfg.to_json()}
+    if text_encoder is not None:
+        meta["text_encoder"] = text_encoder
+    write_streaming(path, specs, lambda n: state[n], meta)
 
 
 def main(argv=None) -> int:
@@ -152,6 +157,8 @@ def main(argv=None) -> int:
     ap.add_argument("--dtype", default="f32", choices=sorted(DTYPE_NAMES))
     ap.add_argument("--calib-batch", type=int, default=CALIB_BATCH, metavar="N",
                     help=f"calibration inputs (default {CALIB_BATCH}); fewer is faster at the paper size")
+    ap.add_argument("--text-encoder", metavar="NAME", default=None,
+                    help="record NAME (e.g. osmi-hash-v1) as __metadata__['text_encoder']; default: none")
     ap.add_argument("-o", "--output", required=True)
     args = ap.parse_args(argv)
     if args.calib_batch < 1:
@@ -161,7 +168,7 @@ def main(argv=None) -> int:
     try:
         cfg = load_config(args.config)
         state = build_random_state(cfg, args.seed, args.calib_batch)
-        write_checkpoint(cfg, state, args.output, DTYPE_NAMES[args.dtype])
+        write_checkpoint(cfg, state, args.output, DTYPE_NAMES[args.dtype], args.text_encoder)
     except (ConfigError, SafetensorsError) as exc:
         print(f"make_checkpoint: {exc}", file=sys.stderr)
         return 2

@@ -36,6 +36,20 @@ if(OSMI_PIL_RC EQUAL 0)
                      ${demo_dir}/golden.safetensors ${PROJECT_SOURCE_DIR} --demo)
     set_tests_properties(cli_e2e_demo PROPERTIES FIXTURES_REQUIRED osmi_demo_pair)
   endif()
+  # Issue 6: the text encoder recorded by osmi-convert and used by osmi run; osmi eval's metrics
+  # and its bad-dataset matrix; osmi eval vs models/evaluate.py (PyTorch) on data/synth/test_small.
+  add_test(NAME cli_text_encoder
+           COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_text_encoder_cli.py $<TARGET_FILE:osmi>
+                   $<TARGET_FILE:osmi-convert> ${OSMI_TEST_DATA}/e2e_tiny/checkpoint.safetensors ${PROJECT_SOURCE_DIR})
+  add_test(NAME cli_eval
+           COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_eval_cli.py $<TARGET_FILE:osmi>
+                   $<TARGET_FILE:osmi-convert> ${OSMI_TEST_DATA}/e2e_tiny/checkpoint.safetensors ${PROJECT_SOURCE_DIR})
+  if(OSMI_HAVE_TORCH)
+    add_test(NAME cli_eval_matches_pytorch
+             COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_eval_parity.py $<TARGET_FILE:osmi>
+                     $<TARGET_FILE:osmi-convert> ${PROJECT_SOURCE_DIR})
+    set_tests_properties(cli_eval_matches_pytorch PROPERTIES TIMEOUT 600)
+  endif()
 endif()
 
 # osmi bench reports the kernel path (ISA, reference vs optimized), threads, pinning, extra memory.

@@ -80,13 +80,15 @@ std::vector<uint8_t> read_gt_mask(const io::DatasetSample& s, int w, int h) {
 }
 
 // §10.4: |Y ∩ Ŷ| / |Y ∪ Ŷ|, 1 when both are empty.
-double mask_iou(const uint8_t* pred, const std::vector<uint8_t>& gt) {
-  size_t inter = 0, uni = 0;
+double mask_iou(const uint8_t* pred, const std::vector<uint8_t>& gt, size_t* pred_area) {
+  size_t inter = 0, uni = 0, area = 0;
   for (size_t i = 0; i < gt.size(); ++i) {
     const bool p = pred[i] != 0, g = gt[i] != 0;
     inter += p && g;
     uni += p || g;
+    area += p;
   }
+  *pred_area = area;
   return uni == 0 ? 1.0 : double(inter) / double(uni);
 }
 
@@ -111,6 +113,7 @@ void progress(size_t done, size_t total) {
 struct SampleResult {
   std::string id;
   double iou = 0, pml = 0, total_ms = 0;
+  size_t mask_area = 0;  // predicted foreground pixels (0: the polygon enclosed nothing)
 };
 
 }  // namespace
@@ -182,7 +185,7 @@ int cmd_eval(const std::vector<std::string>& argv) {
     SampleResult r;
     r.id = s.id;
     r.total_ms = fr.total_ms;
-    r.iou = mask_iou(fr.mask, gt);
+    r.iou = mask_iou(fr.mask, gt, &r.mask_area);
     // §11 PML in normalised coordinates: the network's Ŷ against gt_polygon / [W, H].
     const int n1 = fr.num_vertices, n2 = static_cast<int>(s.gt_polygon.size() / 2);
     pred.assign(fr.vertices_normalized, fr.vertices_normalized + 2 * n1);
@@ -215,7 +218,7 @@ int cmd_eval(const std::vector<std::string>& argv) {
   const double mean_pml = sum_pml / n, p50 = percentile(lat, 50), p99 = percentile(lat, 99);
   if (args.has("--json")) {
     nlohmann::json per = nlohmann::json::array();
-    for (const SampleResult& r : results) per.push_back({{"id", r.id}, {"iou", r.iou}, {"pml", r.pml}, {"total_ms", r.total_ms}});
+    for (const SampleResult& r : results) per.push_back({{"id", r.id}, {"iou", r.iou}, {"pml", r.pml}, {"mask_area", r.mask_area}, {"total_ms", r.total_ms}});
     nlohmann::json j = {{"samples", results.size()},
                         {"miou", miou},
                         {"p_at_0_5", p5},
