@@ -9,6 +9,7 @@
 #include <cerrno>
 #include <algorithm>
 #include <cstring>
+#include <new>
 #include <string>
 #include <unordered_map>
 
@@ -48,8 +49,10 @@ struct Model::Impl {
 Model::Model() : impl_(std::make_unique<Impl>()) {}
 Model::~Model() = default;
 
+// Function-try-blocks: an allocation failure anywhere in loading (the Model, its name index, an
+// error message) becomes a Status instead of escaping the API.
 Status Model::from_buffer(const void* data, size_t size, const LoadOptions& options,
-                          std::unique_ptr<Model>* out) {
+                          std::unique_ptr<Model>* out) try {
   if (!data) return Status(StatusCode::kInvalidArgument, "model buffer is null");
   if (reinterpret_cast<uintptr_t>(data) % format::kDataAlignment != 0) {
     return Status(StatusCode::kInvalidArgument, "model buffer is not 64-byte aligned");
@@ -58,10 +61,12 @@ Status Model::from_buffer(const void* data, size_t size, const LoadOptions& opti
   OSMI_RETURN_IF_ERROR(m->impl_->verify(static_cast<const unsigned char*>(data), size, options));
   *out = std::move(m);
   return Status::Ok();
+} catch (const std::bad_alloc&) {
+  return detail::out_of_memory("loading a model from memory", {}, 0);
 }
 
 Status Model::load(const std::string& path, const LoadOptions& options,
-                   std::unique_ptr<Model>* out) {
+                   std::unique_ptr<Model>* out) try {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) {
     return Status(StatusCode::kIoError, "cannot open '" + path + "': " + std::strerror(errno));
@@ -89,14 +94,35 @@ Status Model::load(const std::string& path, const LoadOptions& options,
   if (map == MAP_FAILED) {
     return Status(StatusCode::kIoError, "cannot mmap '" + path + "': " + std::strerror(map_errno));
   }
-  std::unique_ptr<Model> m(new Model());
+  std::unique_ptr<Model> m;
+  try {
+    m.reset(new Model());
+  } catch (const std::bad_alloc&) {
+    ::munmap(map, size);  // not yet owned by a Model
+    throw;
+  }
   m->impl_->mapping = map;
   m->impl_->mapping_size = size;
   Status s = m->impl_->verify(static_cast<const unsigned char*>(map), size, options);
   if (!s.ok()) return Status(s.code(), "'" + path + "': " + s.message());
   *out = std::move(m);
   return Status::Ok();
+} catch (const std::bad_alloc&) {
+  return detail::out_of_memory("loading model", path, 0);
 }
+
+namespace detail {
+Status out_of_memory(const char* what, std::string_view name, size_t arena_bytes) noexcept {
+  try {
+    std::string m = std::string("out of memory while ") + what;
+    if (!name.empty()) m += " '" + std::string(name) + "'";
+    if (arena_bytes) m += " (" + std::to_string(arena_bytes) + "-byte arena)";
+    return Status(StatusCode::kResourceExhausted, std::move(m));
+  } catch (const std::bad_alloc&) {
+    return Status(StatusCode::kResourceExhausted, "out of memory");
+  }
+}
+}  // namespace detail
 
 Status Model::Impl::verify(const unsigned char* img, size_t size, const LoadOptions& options) {
   OSMI_RETURN_IF_ERROR(detail::check_container(img, size, options.verify_checksum, &view));

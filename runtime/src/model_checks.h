@@ -17,6 +17,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "osmi/format.h"
@@ -48,6 +49,13 @@ std::string op_type_name(fb::OpOptions type);
 std::string op_label(const fb::Model& model, int index);
 // Bytes per element; 0 for an unknown dtype.
 size_t dtype_size(fb::DType dtype);
+
+// The kResourceExhausted Status the public entry points (Model::load/from_buffer,
+// Session::create, Pipeline::create) return when an allocation inside them throws
+// std::bad_alloc: "out of memory while <what>[ '<name>'][ (<arena_bytes>-byte arena)]". Never
+// throws: if even the message cannot be allocated it is just "out of memory" (fits std::string's
+// small buffer, so it needs no heap).
+Status out_of_memory(const char* what, std::string_view name, size_t arena_bytes) noexcept;
 // "[2,3,4]"
 std::string shape_text(const std::vector<int64_t>& dims);
 

@@ -2,12 +2,14 @@
 
 #include <chrono>
 #include <cmath>
+#include <new>
 #include <string>
 #include <vector>
 
 #include "osmi/kernels/image_resize.h"
 #include "osmi/kernels/reference.h"
 #include "osmi/kernels/select_nearest.h"
+#include "model_checks.h"
 #include "osmi/osmi_model_generated.h"
 
 namespace osmi {
@@ -93,7 +95,9 @@ Pipeline::Pipeline() : impl_(std::make_unique<Impl>()) {}
 Pipeline::~Pipeline() = default;
 const Session& Pipeline::session() const { return *impl_->session; }
 
-Status Pipeline::create(const Model& model, const PipelineOptions& options, std::unique_ptr<Pipeline>* out) {
+// Function-try-block: an allocation failure in the pipeline's buffers becomes a Status (the
+// Session inside reports its own).
+Status Pipeline::create(const Model& model, const PipelineOptions& options, std::unique_ptr<Pipeline>* out) try {
   std::unique_ptr<Pipeline> p(new Pipeline());
   Impl& m = *p->impl_;
   m.model = &model;
@@ -130,6 +134,8 @@ Status Pipeline::create(const Model& model, const PipelineOptions& options, std:
   if (m.opt.want_mask) m.mask.resize(size_t(m.opt.max_image_width) * m.opt.max_image_height);
   *out = std::move(p);
   return Status::Ok();
+} catch (const std::bad_alloc&) {
+  return detail::out_of_memory("creating a pipeline", {}, 0);
 }
 
 Status Pipeline::run(const FrameInputs& in, FrameResult* r) {

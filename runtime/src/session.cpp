@@ -11,6 +11,7 @@
 #include <cstring>
 #include <new>
 #include <string>
+#include <system_error>
 #include <vector>
 
 #if defined(__x86_64__) || defined(__i386__)
@@ -103,8 +104,10 @@ struct Session::Impl {
 Session::Session() : impl_(std::make_unique<Impl>()) {}
 Session::~Session() = default;
 
+// Function-try-block: an allocation failure (session state, backend buffers, pool threads) or a
+// thread that cannot be started becomes a Status; everything built so far is freed by unwinding.
 Status Session::create(const Model& model, const SessionOptions& options,
-                       std::unique_ptr<Session>* out) {
+                       std::unique_ptr<Session>* out) try {
   if (options.threads < 1) {
     return Status(StatusCode::kInvalidArgument,
                   "threads must be >= 1, got " + std::to_string(options.threads));
@@ -214,6 +217,11 @@ Status Session::create(const Model& model, const SessionOptions& options,
   }
   *out = std::move(s);
   return Status::Ok();
+} catch (const std::bad_alloc&) {
+  return detail::out_of_memory("creating a session", {}, model.arena_bytes());
+} catch (const std::system_error& e) {
+  return Status(StatusCode::kResourceExhausted,
+                std::string("cannot start the session's worker threads: ") + e.what());
 }
 
 Status Session::set_input(std::string_view name, const float* data, size_t count) {
