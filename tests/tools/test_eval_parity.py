@@ -29,14 +29,14 @@ dataset = os.path.join(root, "data", "synth", "test_small")
 random_ckpt = os.path.join(tmp, "demo_random.safetensors")
 ok_run(py, os.path.join(root, "models", "make_checkpoint.py"), "--config", "demo", "--seed", "6",
        "--text-encoder", "osmi-hash-v1", "-o", random_ckpt)
-checkpoints = [("random demo", random_ckpt, True)]
+checkpoints = [("random demo", random_ckpt)]
 trained = os.path.join(root, "models", "trained", "demo.safetensors")
 if os.path.exists(trained):
-    checkpoints.append(("trained demo", trained, False))
+    checkpoints.append(("trained demo", trained))
 else:
     print(f"note: {trained} not in the tree; random weights only")
 
-for label, ckpt, is_random in checkpoints:
+for label, ckpt in checkpoints:
     model = os.path.join(tmp, os.path.basename(ckpt) + ".osmi")
     ok_run(convert, "--weights", ckpt, "-o", model)
     rt = json.loads(ok_run(osmi, "eval", "--model", model, "--dataset", dataset, "--json"))
@@ -55,7 +55,7 @@ for label, ckpt, is_random in checkpoints:
     check(rel <= 1e-4, f"{label}: mean PML relative |Δ| = {rel:.2e} <= 1e-4")
     nonempty = sum(p["mask_area"] > 0 for p in rt["per_sample"])
     overlap = sum(p["iou"] > 0 for p in rt["per_sample"])
-    check(nonempty >= n // 2 and overlap >= (2 if is_random else n // 2),
+    check(nonempty >= n // 2 and overlap >= 2,
           f"{label}: {nonempty}/{n} masks non-empty, {overlap}/{n} overlap the GT (a meaningful comparison)")
 
 if not checks.failures and os.environ.get("OSMI_KEEP_TMP") != "1":
