@@ -68,6 +68,8 @@ fails_with(base + ["--instruction", "", "--vci", vci], "osmi run: --instruction:
            "empty instruction")
 fails_with(base + ["--llp", llp, "--description", "--"], "osmi run: --description: text has no words to embed ('--')",
            "wordless description")
+fails_with(base + ["--instruction", "\n\t.\n", "--vci", vci], "osmi run: --instruction: text has no words to embed ('  . ')",
+           "a wordless multi-line instruction stays a one-line error")
 fails_with(base + ["--llp", llp, "--instruction", instruction, "--vci", vci], "osmi run: give --llp or --instruction, not both",
            "--llp and --instruction")
 fails_with(base + ["--vci", vci], f"osmi run: --llp H.npy or --instruction TEXT is required (instruction, [{d_llp}])",

@@ -41,7 +41,12 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "osmi: unknown command '%s' (try: info, run, ot, bench, eval)\n", cmd.c_str());
     return 2;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "osmi %s: %s\n", cmd.c_str(), e.what());
+    // Messages quote user data (texts, dataset ids and paths): control characters become spaces so
+    // the error stays one line.
+    std::string msg = e.what();
+    for (char& c : msg)
+      if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = ' ';
+    std::fprintf(stderr, "osmi %s: %s\n", cmd.c_str(), msg.c_str());
     return 1;
   }
 }
