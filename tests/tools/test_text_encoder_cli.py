@@ -75,6 +75,30 @@ fails_with(base + ["--llp", llp, "--instruction", instruction, "--vci", vci], "o
 fails_with(base + ["--vci", vci], f"osmi run: --llp H.npy or --instruction TEXT is required (instruction, [{d_llp}])",
            "no instruction at all")
 
+# ---- d_vci != d_llp: the description is embedded at its own width (needs torch for the checkpoint) ----
+try:
+    import torch  # noqa: F401
+    have_torch = True
+except ImportError:
+    have_torch = False
+    print("note: no torch; the d_vci != d_llp model is not built")
+if have_torch:
+    wide_cfg = dict(cfg, d_vci=d_llp + 8)
+    wide_cfg_path = os.path.join(tmp, "wide.json")
+    with open(wide_cfg_path, "w") as f:
+        json.dump(wide_cfg, f)
+    wide_ckpt, wide_model = os.path.join(tmp, "wide.safetensors"), os.path.join(tmp, "wide.osmi")
+    ok_run(sys.executable, os.path.join(root, "models", "make_checkpoint.py"), "--config", wide_cfg_path, "--seed", "3",
+           "--text-encoder", "osmi-hash-v1", "-o", wide_ckpt)
+    ok_run(convert, "--weights", wide_ckpt, "-o", wide_model)
+    wide_vci = os.path.join(tmp, "wide_vci.npy")
+    np.save(wide_vci, text_embed.embed(description, d_llp + 8).astype(np.float32))
+    wide = [osmi, "run", "--model", wide_model, "--image", img, "--seg", seg, "--ova", ova, "--json"]
+    a = json.loads(ok_run(*wide, "--instruction", instruction, "--description", description))
+    b = json.loads(ok_run(*wide, "--llp", llp, "--vci", wide_vci))
+    check(a["vertices_normalized"] == b["vertices_normalized"],
+          f"d_vci {d_llp + 8} != d_llp {d_llp}: texts give the vertices of text_embed.py's vectors")
+
 # ---- an unknown name: conversion fails naming it and the known ones ----
 bad_ckpt = with_metadata(ckpt, os.path.join(tmp, "bad.safetensors"), text_encoder="ada-002")
 fails_with([convert, "--weights", bad_ckpt, "-o", os.path.join(tmp, "bad.osmi")],
