@@ -16,15 +16,40 @@ option(OSMI_BUILD_TESTS "Build the test suite" ON)
 option(OSMI_BUILD_BENCH "Build the Google Benchmark suite" ON)
 option(OSMI_WERROR "Treat warnings as errors" OFF)
 option(OSMI_FUZZ "Build the libFuzzer targets in fuzz/ (clang only)" OFF)
+option(OSMI_CUDA "Build the CUDA backend (needs the CUDA toolkit; docs/cuda.md)" OFF)
 
-add_compile_options(-Wall -Wextra)
+# C++ flags only: with OSMI_CUDA the CUDA sources get nvcc's own spelling (below).
+add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-Wall> $<$<COMPILE_LANGUAGE:CXX>:-Wextra>)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # GCC 12 at -O3 reports false -Wrestrict positives inside libstdc++'s std::string operator+
   # (GCC PR 105329); the warning is unusable with -Werror until that is fixed.
-  add_compile_options(-Wno-restrict)
+  add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-Wno-restrict>)
 endif()
 if(OSMI_WERROR)
-  add_compile_options(-Werror)
+  add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-Werror>)
+endif()
+
+# CUDA backend (issue 9). Off by default: the CPU and cross builds never look for a toolkit.
+if(OSMI_CUDA)
+  if(NOT DEFINED CMAKE_CUDA_COMPILER AND NOT DEFINED ENV{CUDACXX} AND EXISTS /usr/local/cuda/bin/nvcc)
+    set(CMAKE_CUDA_COMPILER /usr/local/cuda/bin/nvcc)
+  endif()
+  if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES)
+    # RTX 30xx (sm_86), RTX 40xx / L4 (sm_89) as SASS; H100 (sm_90) as SASS + PTX for newer GPUs.
+    set(CMAKE_CUDA_ARCHITECTURES 86-real 89-real 90)
+  endif()
+  enable_language(CUDA)
+  # C++17 for the .cu files: CMake 3.25 does not know that nvcc 12+ accepts -std=c++20, and
+  # the device code needs nothing newer.
+  set(CMAKE_CUDA_STANDARD 17)
+  set(CMAKE_CUDA_STANDARD_REQUIRED ON)
+  find_package(CUDAToolkit REQUIRED)
+  # Host-side warnings of the .cu files through the host compiler, device-side from nvcc.
+  add_compile_options("$<$<COMPILE_LANGUAGE:CUDA>:-Xcompiler=-Wall,-Wextra>")
+  if(OSMI_WERROR)
+    add_compile_options("$<$<COMPILE_LANGUAGE:CUDA>:-Werror=all-warnings>"
+                        "$<$<COMPILE_LANGUAGE:CUDA>:-Xcompiler=-Werror>")
+  endif()
 endif()
 
 # Where the Python reference lives; tests run it with Debian's interpreter (python3-torch).
@@ -57,6 +82,9 @@ endif()
 if(OSMI_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+  # CUDA backend tests: host-side plan tests always; GPU tests when OSMI_CUDA (they skip, exit
+  # code 77, without a visible device).
+  add_subdirectory(tests/cuda ${CMAKE_BINARY_DIR}/tests/cuda)
 endif()
 if(OSMI_BUILD_BENCH)
   add_subdirectory(bench)

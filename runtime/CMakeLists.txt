@@ -19,6 +19,19 @@ target_include_directories(osmi_runtime
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(osmi_runtime PUBLIC osmi_kernels osmi_flatbuffers)
 
+# CUDA backend (docs/cuda.md): only with -DOSMI_CUDA=ON; src/cuda is outside the glob above.
+if(OSMI_CUDA)
+  target_sources(osmi_runtime PRIVATE
+    src/cuda/cuda_plan.cpp src/cuda/cuda_backend.cpp
+    src/cuda/gemm.cu src/cuda/attention.cu src/cuda/norm.cu src/cuda/elementwise.cu
+    src/cuda/sinkhorn.cu)
+  target_compile_definitions(osmi_runtime PUBLIC OSMI_HAVE_CUDA=1)
+  # Static cudart: the binaries need only the driver (libcuda) on the target machine.
+  target_link_libraries(osmi_runtime PUBLIC CUDA::cudart_static)
+  # No relocatable device code: every kernel is launched from its own .cu file.
+  set_target_properties(osmi_runtime PROPERTIES CUDA_SEPARABLE_COMPILATION OFF)
+endif()
+
 # Library usage example (issue 3): load once, run per frame from memory.
 add_executable(osmi_example_robot_loop ${CMAKE_CURRENT_SOURCE_DIR}/examples/robot_loop.cpp)
 target_link_libraries(osmi_example_robot_loop PRIVATE osmi_runtime)

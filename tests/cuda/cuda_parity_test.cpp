@@ -29,6 +29,12 @@ namespace {
 
 std::string g_no_gpu;  // set in main
 
+#define RETURN_IF_FAILED(expr)           \
+  do {                                   \
+    const Status status_ = (expr);       \
+    if (!status_.ok()) return status_;   \
+  } while (0)
+
 #define SKIP_WITHOUT_GPU() \
   if (!g_no_gpu.empty()) GTEST_SKIP() << "no CUDA device visible: " << g_no_gpu
 
@@ -40,7 +46,7 @@ Status run_once(const Model& m, Device device, CudaPrecision precision, Outputs*
   o.device = device;
   o.cuda_precision = precision;
   std::unique_ptr<Session> s;
-  OSMI_RETURN_IF_ERROR(Session::create(m, o, &s));
+  RETURN_IF_FAILED(Session::create(m, o, &s));
   uint32_t seed = 11;
   for (int32_t idx : *m.graph().inputs()) {
     const fb::Tensor& t = *m.graph().tensors()->Get(idx);
@@ -48,9 +54,9 @@ Status run_once(const Model& m, Device device, CudaPrecision precision, Outputs*
     std::uniform_real_distribution<float> u(0.0f, 1.0f);
     std::vector<float> v(t.size() / sizeof(float));
     for (float& x : v) x = u(rng);
-    OSMI_RETURN_IF_ERROR(s->set_input(t.name()->str(), v.data(), v.size()));
+    RETURN_IF_FAILED(s->set_input(t.name()->str(), v.data(), v.size()));
   }
-  OSMI_RETURN_IF_ERROR(s->run());
+  RETURN_IF_FAILED(s->run());
   out->values.clear();
   out->names.clear();
   for (int32_t idx : *m.graph().outputs()) {

@@ -147,9 +147,8 @@ Status CudaBackend::prepare(const Model& model, unsigned char* arena, const Back
     bases.scratch = reinterpret_cast<uintptr_t>(d_scratch_);
     OSMI_RETURN_IF_ERROR(build_plan(model, bases, &plan_));
   }
-  // Pinned I/O: page-lock the host arena's input and output pages. A page another session
-  // already registered stays pageable for this one (the copies still work, synchronously
-  // staged by the driver).
+  // Pinned I/O: page-lock the host arena's input and output pages (the graph's copies must
+  // read pinned memory). A page that another session already registered is pinned already.
   std::vector<IoCopy> io = plan_.inputs;
   io.insert(io.end(), plan_.outputs.begin(), plan_.outputs.end());
   const long page = ::sysconf(_SC_PAGESIZE);
