@@ -1,5 +1,13 @@
 #include "io/image_io.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <iterator>
 #include <stdexcept>
 
 #include <opencv2/imgcodecs.hpp>
@@ -7,10 +15,58 @@
 
 namespace osmi::io {
 
+namespace {
+
+// Decoders (libpng, libjpeg) print their own complaints on stderr for damaged data, which would
+// break the CLI's one-line-error contract; the failure is reported by the caller instead.
+class QuietStderr {
+ public:
+  QuietStderr() {
+    std::fflush(stderr);
+    saved_ = ::dup(STDERR_FILENO);
+    const int null = ::open("/dev/null", O_WRONLY | O_CLOEXEC);
+    if (saved_ >= 0 && null >= 0) ::dup2(null, STDERR_FILENO);
+    if (null >= 0) ::close(null);
+  }
+  ~QuietStderr() {
+    std::fflush(stderr);
+    if (saved_ >= 0) {
+      ::dup2(saved_, STDERR_FILENO);
+      ::close(saved_);
+    }
+  }
+  QuietStderr(const QuietStderr&) = delete;
+  QuietStderr& operator=(const QuietStderr&) = delete;
+
+ private:
+  int saved_ = -1;
+};
+
+// PNG colour type from the IHDR chunk (byte 25), or -1 for a file that is not a PNG.
+int png_color_type(const std::vector<unsigned char>& b) {
+  static const unsigned char kSig[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (b.size() < 26 || std::memcmp(b.data(), kSig, 8) != 0) return -1;
+  return b[25];
+}
+
+}  // namespace
+
 cv::Mat read_rgb_image(const std::string& flag, const std::string& path) {
+  std::vector<unsigned char> bytes;
+  {
+    std::ifstream f(path, std::ios::binary);
+    if (!f) throw std::runtime_error(flag + " " + path + ": cannot open: " + std::strerror(errno));
+    bytes.assign(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>());
+    if (f.bad()) throw std::runtime_error(flag + " " + path + ": read failed");
+  }
+  if (bytes.empty()) throw std::runtime_error(flag + " " + path + ": empty file, not an image");
+  // OpenCV expands grey + alpha to 4 channels; refuse it like plain grey (trained on colour).
+  if (png_color_type(bytes) == 4)
+    throw std::runtime_error(flag + " " + path + ": expected an RGB or RGBA image, got 2 channel(s) (grey + alpha)");
   cv::Mat m;
   try {
-    m = cv::imread(path, cv::IMREAD_UNCHANGED);
+    QuietStderr quiet;
+    m = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
   } catch (const cv::Exception&) {
     m.release();
   }
