@@ -1,9 +1,9 @@
 // osmi bench --model M.osmi [--iters N] [--warmup N] [--threads N] [--budget-ms B] [--rate HZ] [--json]
-//            [--reference-kernels] [--pin]
+//            [--reference-kernels] [--pin] [--device cpu|cuda|auto] [--precision tf32|fp32]
 // Latency as a real-time user needs it (issue 5, spec §16): init, first run, warm-up, then the
 // steady-state distribution (min/p50/p90/p99/p99.9/max/std), the fraction within the budget,
 // per-stage p50s, memory (arena, weights, peak RSS, minor-fault growth in steady state), threads,
-// CPU affinity and the build. Inputs are deterministic pseudo-random values of the right shapes.
+// CPU affinity and the build; the device that ran (auto says which it picked and why). Inputs are deterministic pseudo-random values of the right shapes.
 #include <sched.h>
 #include <sys/resource.h>
 
@@ -18,6 +18,7 @@
 
 #include "cli/args.h"
 #include "cli/commands.h"
+#include "cli/device_flag.h"
 #include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
 #include "osmi/kernels/dispatch.h"
@@ -81,7 +82,7 @@ void fill_inputs(const Model& model, Session& s) {
 }  // namespace
 
 int cmd_bench(const std::vector<std::string>& argv) {
-  Args args(argv, {"--model", "--iters", "--warmup", "--threads", "--budget-ms", "--rate"}, {"--json", "--reference-kernels", "--pin"});
+  Args args(argv, {"--model", "--iters", "--warmup", "--threads", "--budget-ms", "--rate", kDeviceFlag, kPrecisionFlag}, {"--json", "--reference-kernels", "--pin"});
   if (!args.positional().empty()) throw ArgError("unexpected argument '" + args.positional()[0] + "'");
   const std::string path = args.str("--model");
   const long iters = args.integer("--iters", 100, 1, 10000000);
@@ -91,6 +92,8 @@ int cmd_bench(const std::vector<std::string>& argv) {
   const double budget = args.number("--budget-ms", 0.0, 0.0, 1e7);
   const double rate = args.number("--rate", 0.0, 0.0, 100000.0);
   if (args.has("--rate") && rate <= 0) throw ArgError("--rate: must be > 0 Hz");
+  const Device device = parse_device(args);
+  const CudaPrecision precision = parse_precision(args);
 
   const Usage u0 = usage();
   const auto t0 = Clock::now();
@@ -101,6 +104,8 @@ int cmd_bench(const std::vector<std::string>& argv) {
   so.threads = threads;
   so.reference_kernels = args.has("--reference-kernels");
   so.pin_threads = args.has("--pin");
+  so.device = device;
+  so.cuda_precision = precision;
   std::unique_ptr<Session> session;
   st = Session::create(*model, so, &session);
   if (!st.ok()) throw std::runtime_error(st.message());
@@ -161,13 +166,19 @@ int cmd_bench(const std::vector<std::string>& argv) {
     if (v.back() > 0) stage_p50[stage_name(s)] = percentile(v, 0.5);
   }
   const std::vector<int> cpus = affinity();
-  const std::string isa = so.reference_kernels ? std::string("scalar-reference")
-                                               : kernels::isa_name(kernels::active_isa());
+  const bool on_cuda = session->device() == Device::kCuda;
+  const std::string isa = on_cuda ? std::string("cuda")
+                          : so.reference_kernels ? std::string("scalar-reference")
+                                                 : kernels::isa_name(kernels::active_isa());
   nlohmann::json j = {
       {"model", path},
       {"build_commit", OSMI_BUILD_COMMIT},
       {"isa", isa},
       {"kernels", so.reference_kernels ? "reference" : "optimized"},
+      {"device", device_name(session->device())},
+      {"device_requested", device_name(device)},
+      {"device_note", session->device_note()},
+      {"precision", on_cuda ? (precision == CudaPrecision::kTf32 ? "tf32" : "fp32") : "fp32"},
       {"threads", threads},
       {"pinned_workers", so.pin_threads},
       {"affinity", cpus},
@@ -201,6 +212,9 @@ int cmd_bench(const std::vector<std::string>& argv) {
   }
   std::printf("model %s  (build %s, isa %s, %d thread(s), %zu cpu(s) in affinity mask)\n", path.c_str(),
               OSMI_BUILD_COMMIT, isa.c_str(), threads, cpus.size());
+  std::printf("device %s%s%s\n", device_name(session->device()),
+              on_cuda ? (precision == CudaPrecision::kTf32 ? " (tf32)" : " (fp32)") : "",
+              device == Device::kAuto ? ("   [" + session->device_note() + "]").c_str() : "");
   std::printf("init %.2f ms   first run %.2f ms   warm-up %ld runs\n", init_ms, first_ms, warmup);
   std::printf("steady (%ld runs%s): min %.3f  p50 %.3f  p90 %.3f  p99 %.3f  p99.9 %.3f  max %.3f  std %.3f ms\n",
               iters, rate > 0 ? (", paced at " + std::to_string(rate) + " Hz").c_str() : "", sorted.front(), p50,
