@@ -70,6 +70,8 @@ __global__ void __launch_bounds__(kAttnWarps * 32) attention_kernel(const Attent
 }  // namespace
 
 cudaError_t launch_attention(const AttentionStep& s, cudaStream_t stream) {
+  if (s.lq <= 0) return cudaSuccess;
+  if (s.lk <= 0) return cudaErrorInvalidValue;  // softmax over no keys; the loader rules it out
   const LaunchDims d = attention_launch(s.lq, s.heads);
   attention_kernel<<<dim3(d.gx, d.gy), d.block, attention_smem_bytes(s.e / s.heads), stream>>>(s);
   return cudaGetLastError();

@@ -48,6 +48,9 @@ class CudaBackend final : public Backend {
 
  private:
   Status enqueue_all();
+  // External: captured as an event-record node of the graph (a plain cudaEventRecord during
+  // capture only orders streams), so each replay timestamps the stage boundaries.
+  cudaError_t record(cudaEvent_t e) { return cudaEventRecordWithFlags(e, stream_, cudaEventRecordExternal); }
   Status enqueue(const Step& s);
   void release();
 
@@ -113,10 +116,10 @@ Status CudaBackend::enqueue_all() {
   size_t mark = 0;
   for (size_t i = 0; i < plan_.steps.size(); ++i) {
     if (mark < marks_.size() && marks_[mark].first_step == i)
-      OSMI_CUDA_TRY(cudaEventRecord(events_[mark++], stream_), "stage event");
+      OSMI_CUDA_TRY(record(events_[mark++]), "stage event");
     OSMI_RETURN_IF_ERROR(enqueue(plan_.steps[i]));
   }
-  if (!events_.empty()) OSMI_CUDA_TRY(cudaEventRecord(events_.back(), stream_), "stage event");
+  if (!events_.empty()) OSMI_CUDA_TRY(record(events_.back()), "stage event");
   for (const IoCopy& c : plan_.outputs)
     OSMI_CUDA_TRY(cudaMemcpyAsync(host_arena_ + c.offset, d_arena + c.offset, c.bytes,
                                   cudaMemcpyDeviceToHost, stream_), "output copy");

@@ -140,6 +140,7 @@ __global__ void __launch_bounds__(kGemmThreads) gemm_kernel(const GemmStep g) {
 }  // namespace
 
 cudaError_t launch_gemm(const GemmStep& s, bool tf32, cudaStream_t stream) {
+  if (s.m <= 0 || s.n <= 0) return cudaSuccess;  // an empty grid is a launch error
   const LaunchDims d = gemm_launch(s.m, s.n);
   const dim3 grid(d.gx, d.gy), block(d.block);
   if (s.b_src == BSource::kIm2col) {

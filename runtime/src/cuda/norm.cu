@@ -60,12 +60,14 @@ __global__ void __launch_bounds__(kRowThreads) groupnorm_kernel(const GroupNormS
 }  // namespace
 
 cudaError_t launch_layernorm(const LayerNormStep& s, cudaStream_t stream) {
+  if (s.m <= 0 || s.n <= 0) return cudaSuccess;
   const LaunchDims d = rows_launch(s.m);
   layernorm_kernel<<<d.gx, d.block, 0, stream>>>(s);
   return cudaGetLastError();
 }
 
 cudaError_t launch_groupnorm(const GroupNormStep& s, cudaStream_t stream) {
+  if (s.groups <= 0 || s.positions <= 0 || s.c <= 0) return cudaSuccess;
   const LaunchDims d = rows_launch(s.groups);
   groupnorm_kernel<<<d.gx, d.block, 0, stream>>>(s);
   return cudaGetLastError();
