@@ -34,7 +34,7 @@ variant() {
             --gtest_filter="$filter" --gtest_brief=1 2>&1) || rc=1
     # one line per binary: the dispatcher's own report plus gtest's summary
     printf '%s\n' "$out" | grep -E '^(cpu:|gemm_s8 path:)' | sed 's/^/    /' || true
-    printf '%s\n' "$out" | grep -E '^\[  (PASSED|FAILED) |^\[  FAILED  \]|Failure|error' | sed "s|^|    $(basename "$bin"): |" || true
+    printf '%s\n' "$out" | grep -E '^\[  (PASSED|FAILED) |^\[  FAILED  \]|Failure|^Expected|^  Actual|Which is' | sed "s|^|    $(basename "$bin"): |" || true
   done
   if [ $rc -eq 0 ]; then
     echo "  ok    $label ($(( $(date +%s) - t0 )) s)"
@@ -51,21 +51,24 @@ for arch in "${arches[@]}"; do
     build aarch64 osmi_kernels_test osmi_kernels_simd_test osmi_kernels_attn_test
     b=build/aarch64/tests/kernels
     root=/usr/aarch64-linux-gnu
-    all=("$b/osmi_kernels_test" "$b/osmi_kernels_simd_test" "$b/osmi_kernels_attn_test")
     quick=("$b/osmi_kernels_test" "$b/osmi_kernels_simd_test")
     ext='Dispatch.*:*GemmS8*:*GemmF16w*:F16Convert.*'
     # -cpu model -> what getauxval must report (qemu 7.2: checked with `qemu-aarch64 -cpu help`
     # and a HWCAP probe): max has everything; a76 / neoverse-n1 dotprod + fp16 but no fhm;
-    # a64fx fp16 without dotprod; a53 (Pi 3, Jetson Nano's A57 class) plain ARMv8.0.
+    # a64fx fp16 without dotprod; a53 (Pi 3, and Jetson Nano's A57 class) plain ARMv8.0.
     export OSMI_EXPECT_ISA=neon
-    # Full kernel suites on the two CPUs ctest does not cover: ARMv8.0, and dotprod without fhm.
+    # ARMv8.0: every GEMM/conv/attention/norm/Sinkhorn NEON test (qemu's A53 model traps any
+    # ARMv8.1+ instruction, so this also shows the baseline binary runs on such a board). Left
+    # out for time (~150 s under qemu, same code as under -cpu max in ctest): the ulp sweeps of
+    # exp/log and the full encoder layer.
     OSMI_EXPECT_ARM_FEATURES=none OSMI_EXPECT_S8_PATH=neon \
-      variant "cortex-a53 (ARMv8.0): all kernel tests, int8 on the SMULL/SADALP fallback" \
-      qemu-aarch64 cortex-a53 "$root" '*' "${all[@]}"
+      variant "cortex-a53 (ARMv8.0): kernel tests, NEON paths, int8 on the SMULL/SADALP fallback" \
+      qemu-aarch64 cortex-a53 "$root" '*-*/scalar:*Ulp*:*EncoderLayer*' \
+      "$b/osmi_kernels_test" "$b/osmi_kernels_simd_test" "$b/osmi_kernels_attn_test"
     OSMI_EXPECT_ARM_FEATURES=dotprod,fp16 OSMI_EXPECT_S8_PATH=neon_dotprod \
-      variant "cortex-a76 (dotprod, fp16): all kernel tests, int8 on SDOT" \
-      qemu-aarch64 cortex-a76 "$root" '*' "${all[@]}"
-    # Extension kernels and the dispatch assertions only (the FP32 kernels are the same code).
+      variant "cortex-a76 (dotprod, fp16, no fhm): extension kernels + FP32 GEMM, int8 on SDOT" \
+      qemu-aarch64 cortex-a76 "$root" "$ext:*GemmPacked*" "${quick[@]}"
+    # Extension kernels and the dispatch assertions only.
     OSMI_EXPECT_ARM_FEATURES=dotprod,fp16,fhm OSMI_EXPECT_S8_PATH=neon_dotprod \
       variant "max (dotprod, fp16, fhm): extension kernels" \
       qemu-aarch64 max "$root" "$ext" "${quick[@]}"

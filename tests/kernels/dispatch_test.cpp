@@ -9,6 +9,7 @@ using namespace osmi::kernels;
 
 TEST(Dispatch, DetectsAndOverrides) {
   const Isa best = best_isa();
+  const Isa prev = active_isa();  // an OSMI_ISA override stays in force for later tests
   EXPECT_TRUE(isa_supported(Isa::Scalar));
   EXPECT_TRUE(isa_supported(best));
   // Forcing scalar is always possible and is reflected by active_isa().
@@ -26,7 +27,7 @@ TEST(Dispatch, DetectsAndOverrides) {
     EXPECT_TRUE(set_isa(Isa::Avx2));
   }
 #endif
-  ASSERT_TRUE(set_isa(best));
+  ASSERT_TRUE(set_isa(prev));
 }
 
 TEST(Dispatch, ParsesNames) {
