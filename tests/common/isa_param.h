@@ -3,6 +3,7 @@
 #pragma once
 #include <gtest/gtest.h>
 
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -39,6 +40,13 @@ struct IsaVariant {
   kernels::Isa isa;
   unsigned arm = 0;
 };
+
+// gtest prints a parameter into the ctest name; without this it would be a byte dump.
+inline void PrintTo(const IsaVariant& v, std::ostream* os) {
+  char buf[32];
+  kernels::format_arm_features(v.arm, buf, sizeof buf);
+  *os << kernels::isa_name(v.isa) << " arm " << buf;
+}
 
 inline std::vector<IsaVariant> supported_isa_variants() {
   std::vector<IsaVariant> out;
