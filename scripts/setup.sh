@@ -9,6 +9,7 @@ PKGS=(
   python3-torch python3-numpy python3-pot python3-pil python3-xxhash
   libopenblas-dev libdnnl-dev
   g++-aarch64-linux-gnu g++-arm-linux-gnueabihf qemu-user
+  clang libclang-rt-14-dev
 )
 missing=()
 for p in "${PKGS[@]}"; do
