@@ -204,8 +204,16 @@ def test_results(cfg, out_dir: str, files: Dict[str, str]) -> Dict:
     for kind in ("largest", "mean"):
         pred = evaluate.baseline_predictions(kind, test, cfg.W, cfg.H)
         rows[f"baseline_{kind}"] = evaluate.score(pred, test, cfg.W, cfg.H, cfg.pml_reg)
+    subsets = {"2_objects": [s["num_objects"] == 2 for s in test], "3_objects": [s["num_objects"] == 3 for s in test],
+               "reference_out_of_frame": [not s["reference_in_frame"] for s in test],
+               "needs_relation": [s["expression"].get("relation") is not None and
+                                  sum(o["category"] == s["objects"][s["target_index"]]["category"]
+                                      for o in s["objects"]) > 1 for s in test]}
     for r in rows.values():
-        r.pop("ious")
+        ious = np.asarray(r.pop("ious"))
+        r["subsets"] = {name: {"n": int(np.sum(sel)), "miou": 100.0 * float(ious[np.asarray(sel)].mean()),
+                               "p50": 100.0 * float(np.mean(ious[np.asarray(sel)] > 0.5))}
+                        for name, sel in subsets.items() if any(sel)}
     return {"split": "test", "seed": TEST_SEED, "count": TEST_COUNT, "rows": rows}
 
 
