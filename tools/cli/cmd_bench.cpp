@@ -223,8 +223,10 @@ int cmd_bench(const std::vector<std::string>& argv) {
   if (has_budget) std::printf("within %.1f ms budget: %.2f%%\n", budget, 100.0 * double(within) / double(samples.size()));
   std::printf("stage p50 (ms):");
   for (auto it = stage_p50.begin(); it != stage_p50.end(); ++it) std::printf(" %s %.3f", it.key().c_str(), it.value().get<double>());
-  std::printf("\nmemory: arena %zu B (+%zu B per-thread scratch, +%zu B converted weights), weights %zu B, peak RSS %ld KiB, steady-state minor faults %ld\n",
-              session->arena_bytes(), session->extra_scratch_bytes(), session->converted_weight_bytes(),
+  // On CUDA the arena is mirrored on the device and the extra scratch is device memory.
+  std::printf("\nmemory: arena %zu B (+%zu B %s scratch, +%zu B converted weights), weights %zu B, peak RSS %ld KiB, steady-state minor faults %ld\n",
+              session->arena_bytes(), session->extra_scratch_bytes(), on_cuda ? "device" : "per-thread",
+              session->converted_weight_bytes(),
               model->data_size(), u2.max_rss_kb, u2.minor_faults - u1.minor_faults);
   return 0;
 }
