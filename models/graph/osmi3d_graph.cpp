@@ -65,7 +65,9 @@ class Builder {
 
   // ConvModule (conv + folded BN + LeakyReLU 0.1), residual added after the activation.
   int conv_module(const ConvModuleSpec& m, int x, int residual, Stage stage, double bn_eps) {
-    const Shape& xs = shape(x);
+    // A copy: the tensor() calls below grow g_.tensors, which would leave a reference dangling
+    // (the scratch size at the end reads xs; found by the asan stage).
+    const Shape xs = shape(x);
     const int64_t ho = (xs[1] + 2 * (m.k / 2) - m.k) / m.stride + 1;
     const int64_t wo = (xs[2] + 2 * (m.k / 2) - m.k) / m.stride + 1;
     const int64_t per_out = static_cast<int64_t>(m.cin) * m.k * m.k;
