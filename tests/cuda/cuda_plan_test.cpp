@@ -253,5 +253,29 @@ TEST(CudaPinned, PageRangesAreAlignedMergedAndCoverEveryCopy) {
   }
 }
 
+// Device selection in a build without the CUDA backend (the CUDA build's own selection tests
+// are cuda_selection_test.cpp).
+TEST(CudaNotBuilt, AutoRunsOnTheCpuAndSaysWhyCudaFails) {
+#ifdef OSMI_HAVE_CUDA
+  GTEST_SKIP() << "the CUDA backend is built here; see the cuda.CudaSelection tests";
+#else
+  LoadedImage li = load_image(cuda_all_ops(1).finish());
+  ASSERT_TRUE(li.status.ok()) << li.status.message();
+  SessionOptions o;
+  std::unique_ptr<Session> s;
+  ASSERT_TRUE(Session::create(*li.model, o, &s).ok());
+  EXPECT_EQ(s->device(), Device::kCpu);
+  EXPECT_EQ(s->device_note(), "CPU");
+  o.device = Device::kAuto;
+  ASSERT_TRUE(Session::create(*li.model, o, &s).ok());
+  EXPECT_EQ(s->device(), Device::kCpu);
+  EXPECT_EQ(s->device_note(), "auto: CUDA backend not built; running on the CPU");
+  o.device = Device::kCuda;
+  const Status st = Session::create(*li.model, o, &s);
+  EXPECT_EQ(st.code(), StatusCode::kUnimplemented);
+  EXPECT_EQ(st.message(), "CUDA backend not built");
+#endif
+}
+
 }  // namespace
 }  // namespace osmi::test
