@@ -6,7 +6,8 @@
 // is k > 0, the allocation that makes g_allocations equal to k fails as if the heap were full
 // (the throwing forms throw std::bad_alloc, the nothrow forms return null); the others succeed.
 // g_live_blocks counts blocks handed out minus blocks freed, always (not only while counting),
-// so a scenario that leaves it changed leaked (or freed something it did not own).
+// so a scenario that leaves it changed leaked (or freed something it did not own). Only operator
+// new/delete are replaced (malloc is not), so this also works under ASan/TSan, which own malloc.
 #pragma once
 #include <atomic>
 
@@ -16,18 +17,4 @@ extern std::atomic<long> g_allocations;
 extern std::atomic<long> g_fail_at;
 extern std::atomic<long> g_live_blocks;
 
-// True under AddressSanitizer / ThreadSanitizer, whose own allocators sit under these
-// replacements: counts stay right, but the sanitizers' bookkeeping allocations are not ours.
-constexpr bool kSanitizerBuild =
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-    true;
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
-    true;
-#else
-    false;
-#endif
-#else
-    false;
-#endif
 }  // namespace osmi::test
