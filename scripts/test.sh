@@ -3,13 +3,19 @@
 #   host    release build, every test (PyTorch/POT parity runs live when python3-torch imports)
 #   aarch64 cross build, every test under qemu-aarch64 (NEON kernels, dispatch fallback)
 #   armhf   32-bit ARM (NEON) cross build, every test under qemu-arm
-# Usage: scripts/test.sh [stage ...]   (default: host aarch64 armhf; also: asan fuzz)
+#   asan    AddressSanitizer + UBSan build, every test (halts on the first error, leaks included)
+#   tsan    ThreadSanitizer build of the threaded tests only: thread pool, packed GEMM/conv at
+#           2-3 threads, multi-thread sessions, two sessions on one model (CMakePresets.json tsan)
+#   fuzz    every libFuzzer target for OSMI_FUZZ_SECONDS (default 30) s on its seed corpus
+# Usage: scripts/test.sh [stage ...]   (default: all six, in that order)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 stages=("$@")
-[ ${#stages[@]} -gt 0 ] || stages=(host aarch64 armhf)
+[ ${#stages[@]} -gt 0 ] || stages=(host aarch64 armhf asan tsan fuzz)
 bash scripts/setup.sh
 jobs="$(nproc)"
+summary=""
+t_all=$(date +%s)
 for s in "${stages[@]}"; do
   start=$(date +%s)
   echo "=== test stage: $s ==="
@@ -23,8 +29,12 @@ for s in "${stages[@]}"; do
              ctest --preset armhf -j "$jobs" ;;
     asan)    bash scripts/build.sh asan
              ctest --preset asan -j "$jobs" ;;
+    tsan)    bash scripts/build.sh tsan
+             ctest --preset tsan -j "$jobs" ;;
     fuzz)    bash scripts/fuzz.sh "${OSMI_FUZZ_SECONDS:-30}" ;;
-    *) echo "unknown stage '$s' (host, aarch64, armhf, asan, fuzz)" >&2; exit 2 ;;
+    *) echo "unknown stage '$s' (host, aarch64, armhf, asan, tsan, fuzz)" >&2; exit 2 ;;
   esac
   echo "=== stage $s passed in $(( $(date +%s) - start )) s ==="
+  summary+=" $s $(( $(date +%s) - start ))s"
 done
+echo "=== all stages passed:$summary; total $(( $(date +%s) - t_all )) s (loadavg $(cut -d' ' -f1-3 /proc/loadavg)) ==="
