@@ -127,11 +127,19 @@ class AllocFailure : public ::testing::Test {
 };
 std::unique_ptr<osmi::Model> AllocFailure::model_;
 
+// The checksum pass allocates nothing; skipping it keeps ~2500 loads quick under qemu (the
+// aarch64/armhf stages) without changing which allocations are made.
+osmi::LoadOptions no_checksum() {
+  osmi::LoadOptions lo;
+  lo.verify_checksum = false;
+  return lo;
+}
+
 TEST_F(AllocFailure, ModelLoadFromFile) {
   const std::string path = osmi::test::tiny_model_path();
   check_every_failure("Model::load", [&](bool* set) {
     std::unique_ptr<osmi::Model> m;
-    Status s = osmi::Model::load(path, {}, &m);
+    Status s = osmi::Model::load(path, no_checksum(), &m);
     *set = m != nullptr;
     return s;
   });
@@ -142,7 +150,7 @@ TEST_F(AllocFailure, ModelFromBuffer) {
   ASSERT_TRUE(img.data && img.size) << "cannot read the converted model";
   check_every_failure("Model::from_buffer", [&](bool* set) {
     std::unique_ptr<osmi::Model> m;
-    Status s = osmi::Model::from_buffer(img.data, img.size, {}, &m);
+    Status s = osmi::Model::from_buffer(img.data, img.size, no_checksum(), &m);
     *set = m != nullptr;
     return s;
   });
