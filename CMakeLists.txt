@@ -70,6 +70,7 @@ add_subdirectory(runtime)
 # The converter needs no OpenCV, so it builds for every target (a robot can convert on board).
 add_subdirectory(models)
 add_subdirectory(converter)
+add_subdirectory(models/trained)  # converts the shipped demo checkpoints
 if(OSMI_BUILD_TOOLS)
   add_subdirectory(tools)
 endif()

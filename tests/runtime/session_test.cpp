@@ -338,8 +338,13 @@ TEST(Session, OptionsValidation) {
   o.budget_ms = 0;
   o.device = Device::kCuda;
   st = Session::create(*li.model, o, &s);
+#ifdef OSMI_HAVE_CUDA
+  // Built with CUDA: either a device is there (the session works) or create names why not.
+  if (!st.ok()) EXPECT_EQ(st.message().rfind("no CUDA device visible: ", 0), 0u) << st.message();
+#else
   EXPECT_EQ(st.code(), StatusCode::kUnimplemented);
   EXPECT_EQ(st.message(), "CUDA backend not built");
+#endif
   o.device = Device::kAuto;
   EXPECT_TRUE(Session::create(*li.model, o, &s).ok());
 }

@@ -8,6 +8,7 @@
 
 #include "cli/args.h"
 #include "cli/commands.h"
+#include "cli/device_flag.h"
 #include "cli/frame_source.h"
 #include "io/image_io.h"
 #include "osmi/model.h"
@@ -28,7 +29,8 @@ double ms_since(Clock::time_point t0) {
 int cmd_run(const std::vector<std::string>& argv) {
   Args args(argv,
             {"--model", "--image", "--seg", "--llp", "--instruction", "--vci", "--description", "--ova",
-             "--points", "--camera", "--threads", "--budget-ms", "--mask", "--overlay"},
+             "--points", "--camera", "--threads", "--budget-ms", "--mask", "--overlay", kDeviceFlag,
+             kPrecisionFlag},
             {"--json"});
   if (!args.positional().empty()) throw ArgError("unexpected argument '" + args.positional()[0] + "'");
   const int threads = static_cast<int>(args.integer("--threads", 1, 1, 256));
@@ -36,6 +38,8 @@ int cmd_run(const std::vector<std::string>& argv) {
   const bool has_budget = args.has("--budget-ms");
   const std::string model_path = args.str("--model");
   const std::string image_path = args.str("--image");
+  const Device device = parse_device(args);
+  const CudaPrecision precision = parse_precision(args);
 
   const auto t_load = Clock::now();
   std::unique_ptr<Model> model;
@@ -75,6 +79,8 @@ int cmd_run(const std::vector<std::string>& argv) {
 
   PipelineOptions po;
   po.session.threads = threads;
+  po.session.device = device;
+  po.session.cuda_precision = precision;
   po.max_image_width = std::max(image.cols, frame.seg.cols);
   po.max_image_height = std::max(image.rows, frame.seg.rows);
   po.want_mask = args.has("--mask") || args.has("--overlay");
@@ -128,6 +134,7 @@ int cmd_run(const std::vector<std::string>& argv) {
                         {"timing_ms", timing},
                         {"arena_bytes", pipeline->session().arena_bytes()},
                         {"threads", threads},
+                        {"device", pipeline->session().device_note()},
                         {"budget_ms", has_budget ? nlohmann::json(budget) : nlohmann::json(nullptr)},
                         {"deadline_met", met},
                         {"providers", {{"seg", frame.seg_provider},
