@@ -29,3 +29,13 @@ if(TARGET osmi_image AND NOT CMAKE_CROSSCOMPILING)
     message(STATUS "osmi: ${OSMI_PYTHON} lacks numpy, PIL or xxhash; robustness.bad_input_matrix skipped")
   endif()
 endif()
+
+# Fuzzer finds (reproducers in fuzz_regressions/), through the same readers the targets call.
+if(TARGET osmi_io)
+  add_executable(osmi_robustness_fuzz_regressions_test fuzz_regressions_test.cpp)
+  target_link_libraries(osmi_robustness_fuzz_regressions_test PRIVATE osmi_io GTest::gtest_main)
+  target_include_directories(osmi_robustness_fuzz_regressions_test PRIVATE ${PROJECT_SOURCE_DIR}/tools)
+  target_compile_definitions(osmi_robustness_fuzz_regressions_test PRIVATE
+                             OSMI_ROBUSTNESS_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+  gtest_discover_tests(osmi_robustness_fuzz_regressions_test TEST_PREFIX "robustness.")
+endif()
