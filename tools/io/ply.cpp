@@ -216,10 +216,13 @@ Status read_ply_nearest(const std::string& path, const double camera[3], size_t 
   if (V.count > 0xffffffffull) return bad(path, "more than 2^32 points");
   const size_t n = static_cast<size_t>(V.count);
   const size_t xyz_cols[3] = {col["x"], col["y"], col["z"]};
-  // The count comes from the header: refuse one the file cannot hold before sizing buffers by it
-  // (a binary record is the sum of its property sizes, an ASCII one at least "v " per property).
+  // The count comes from the header: refuse one the file cannot hold before sizing buffers by it,
+  // so memory stays proportional to the file. A binary record is the sum of its property sizes;
+  // an ASCII one is bounded loosely by one byte, so that an ordinary truncation still gets the
+  // scan's more specific "file ends inside" message.
   size_t min_record = 0;
-  for (const auto& pr : V.props) min_record += ascii ? 2 : type_size(pr.type);
+  for (const auto& pr : V.props) min_record += type_size(pr.type);
+  if (ascii) min_record = 1;
   if (min_record && n > static_cast<size_t>(end - data) / min_record)
     return bad(path, "header declares " + std::to_string(n) + " vertices, more than the " +
                          std::to_string(end - data) + " bytes after the header can hold (truncated?)");
