@@ -3,14 +3,16 @@
 # config) for many iterations at 1 thread and reports p99/p50 and p99.9/p50 with the machine's load.
 # Usage: bench/stability.sh [demo_iters=3000] [paper_iters=0]
 # Targets on the 2-core dev machine (demo, 1 thread): p99/p50 <= 1.05, p99.9/p50 <= 1.10.
+# After each model it runs bench/noise_floor for the same p50 duration: fixed register-only
+# arithmetic whose spread is the host's alone, the floor no runtime can beat on this machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DEMO_ITERS="${1:-3000}"
 PAPER_ITERS="${2:-0}"
-B=build/release
+B="${OSMI_BUILD:-build/release}"
 OUT=bench/results
 mkdir -p "$OUT" out/bench
-[ -x "$B/tools/osmi" ] || bash scripts/build.sh release
+[ -x "$B/tools/osmi" ] && [ -x "$B/bench/noise_floor" ] || bash scripts/build.sh release
 run_one() {  # name config iters
   local name=$1 cfg=$2 iters=$3
   local ck=out/bench/$name.safetensors model=out/bench/$name.osmi
@@ -26,6 +28,14 @@ s = j["steady_ms"]
 print(f"{sys.argv[2]}: {j['iters']} runs, isa {j['isa']}, p50 {s['p50']:.3f} ms, p99/p50 {j['p99_over_p50']:.3f}, "
       f"p99.9/p50 {j['p999_over_p50']:.3f}, std/mean {s['std']/s['mean']:.3%}, minor faults in steady state "
       f"{j['steady_minor_faults']}, loadavg before {sys.argv[3]} after {sys.argv[4]}")
+PY
+  local p50; p50=$(/usr/bin/python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["steady_ms"]["p50"])' "$OUT/stability_$name.json")
+  "$B/bench/noise_floor" --ms "$p50" --iters "$iters" > "$OUT/noise_floor_$name.json"
+  /usr/bin/python3 - "$OUT/noise_floor_$name.json" "$name" <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1]))
+print(f"{sys.argv[2]} noise floor (same work every run, min {j['min_ms']:.3f} ms, p50 {j['p50_ms']:.3f} ms): p99/p50 {j['p99_over_p50']:.3f}, "
+      f"p99.9/p50 {j['p999_over_p50']:.3f}")
 PY
 }
 run_one demo demo "$DEMO_ITERS"
