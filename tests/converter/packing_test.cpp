@@ -10,6 +10,7 @@
 #include "osmi/kernels/gemm.h"
 #include "test_util.h"
 #include "weight_packing.h"
+#include "../common/random_floats.h"
 
 namespace osmi::convert {
 namespace {
@@ -17,13 +18,7 @@ namespace {
 using graph::Graph;
 using graph::TensorKind;
 
-std::vector<float> random_values(size_t n, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(-1, 1);
-  std::vector<float> v(n);
-  for (float& x : v) x = u(rng);
-  return v;
-}
+const auto random_values = osmi::test::random_floats;
 
 TEST(WeightPacking, TinyGraphLayoutsAndSizes) {
   const graph::ModelConfig c = testing::load_named_config("tiny");

@@ -20,6 +20,7 @@
 #include "osmi/session.h"
 #include "plan_interpreter.h"
 #include "test_models.h"
+#include "../common/random_floats.h"
 
 namespace osmi::test {
 namespace {
@@ -27,13 +28,7 @@ namespace {
 namespace k = osmi::kernels;
 using cuda::packed_index;
 
-std::vector<float> random_floats(size_t n, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
-  std::vector<float> v(n);
-  for (float& x : v) x = u(rng);
-  return v;
-}
+using osmi::test::random_floats;
 
 // Reading a GemmPanel16 weight (kernels::pack_weight_nk) through packed_index gives back every
 // row-major element exactly, for row counts that are and are not multiples of 16.

@@ -17,18 +17,13 @@
 #include "osmi/kernels/dispatch.h"
 #include "osmi/kernels/reference.h"
 #include "osmi/kernels/thread_pool.h"
+#include "../common/random_floats.h"
 
 namespace k = osmi::kernels;
 
 namespace {
 
-std::vector<float> rnd(size_t n, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> d(-1, 1);
-  std::vector<float> v(n);
-  for (auto& x : v) x = d(rng);
-  return v;
-}
+const auto rnd = osmi::test::random_floats;
 
 std::vector<k::Isa> runnable_isas() {
   std::vector<k::Isa> out;

@@ -7,18 +7,13 @@
 #include <vector>
 
 #include "osmi/kernels/reference.h"
+#include "../common/random_floats.h"
 
 namespace k = osmi::kernels;
 
 namespace {
 
-std::vector<float> random_vec(size_t n, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> d(-1.0f, 1.0f);
-  std::vector<float> v(n);
-  for (auto& x : v) x = d(rng);
-  return v;
-}
+const auto random_vec = osmi::test::random_floats;
 
 // Textbook convolution (no blocking), bias, LeakyReLU, residual after the activation.
 std::vector<float> naive_conv(const k::Conv2dShape& s, const std::vector<float>& x,

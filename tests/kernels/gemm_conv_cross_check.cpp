@@ -18,6 +18,7 @@
 #include "osmi/kernels/gemm.h"
 #include "osmi/kernels/reference.h"
 #include "osmi/kernels/thread_pool.h"
+#include "../common/random_floats.h"
 
 namespace k = osmi::kernels;
 
@@ -25,13 +26,7 @@ namespace {
 
 int g_failures = 0, g_checks = 0;
 
-std::vector<float> rnd(size_t n, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> d(-1, 1);
-  std::vector<float> v(n);
-  for (auto& x : v) x = d(rng);
-  return v;
-}
+const auto rnd = osmi::test::random_floats;
 
 void expect_close(const char* what, double got, double ref, double abs_sum, double res, int kdim) {
   const double u = std::ldexp(1.0, -24);

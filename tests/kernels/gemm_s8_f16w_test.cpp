@@ -18,6 +18,7 @@
 #include "osmi/kernels/gemm_f16w.h"
 #include "osmi/kernels/gemm_s8.h"
 #include "osmi/kernels/thread_pool.h"
+#include "../common/random_floats.h"
 
 namespace k = osmi::kernels;
 using osmi::test::IsaVariantTest;
@@ -39,13 +40,7 @@ std::vector<int8_t> rnd_s8(size_t n, uint32_t seed) {
   return v;
 }
 
-std::vector<float> rnd_f(size_t n, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> d(-1, 1);
-  std::vector<float> v(n);
-  for (auto& x : v) x = d(rng);
-  return v;
-}
+const auto rnd_f = osmi::test::random_floats;
 
 k::GemmS8Path expected_s8_path(const osmi::test::IsaVariant& v) {
 #if defined(__aarch64__)

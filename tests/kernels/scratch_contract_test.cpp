@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "osmi/kernels/reference.h"
+#include "../common/random_floats.h"
 
 using osmi::test::g_allocations;
 using osmi::test::g_counting;
@@ -38,13 +39,7 @@ struct Guarded {
   std::vector<T> buf;
 };
 
-std::vector<float> rnd(size_t n, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> d(-1, 1);
-  std::vector<float> v(n);
-  for (auto& x : v) x = d(rng);
-  return v;
-}
+const auto rnd = osmi::test::random_floats;
 
 struct CountAllocations {
   CountAllocations() { g_allocations = 0; g_counting = true; }
