@@ -167,19 +167,29 @@ ThreadPool::ThreadPool(const ThreadPoolOptions& options) : impl_(new Impl) {
   impl_->threads = std::max(1, options.threads);
   impl_->spin_us = std::max(0, options.spin_us);
   impl_->workers.reserve(impl_->threads - 1);
-  for (int i = 1; i < impl_->threads; ++i)
-    impl_->workers.emplace_back(
-        [this, i, options] { impl_->worker_main(i, options.pin, options.first_cpu); });
+  try {
+    for (int i = 1; i < impl_->threads; ++i)
+      impl_->workers.emplace_back(
+          [this, i, options] { impl_->worker_main(i, options.pin, options.first_cpu); });
+  } catch (...) {
+    // A worker that failed to start (std::system_error, bad_alloc) must not leave the ones already
+    // running joinable: destroying a joinable std::thread calls std::terminate.
+    stop_and_join();
+    throw;
+  }
 }
 
-ThreadPool::~ThreadPool() {
+void ThreadPool::stop_and_join() {
   {
     std::lock_guard<std::mutex> lock(impl_->mu);
     impl_->stop.store(true, std::memory_order_release);
   }
   impl_->cv.notify_all();
   for (auto& t : impl_->workers) t.join();
+  impl_->workers.clear();
 }
+
+ThreadPool::~ThreadPool() { stop_and_join(); }
 
 int ThreadPool::threads() const { return impl_->threads; }
 

@@ -182,11 +182,10 @@ TEST_F(AllocFailure, SessionCallerArena) {
 
 TEST_F(AllocFailure, SessionWithThreadPool) {
   osmi::SessionOptions o;
-  // Two threads: one worker. With more, a failure while starting the second worker unwinds a
-  // vector holding a joinable std::thread inside kernels::ThreadPool's constructor, which calls
-  // std::terminate (kernels/src/thread_pool.cpp; reported to the kernels owner, not fixed here).
-  o.threads = 2;
-  check_every_failure("Session::create (2-thread pool)", session_scenario(*model_, o));
+  // Three threads: two workers, so some failures hit while the first worker is already running
+  // (kernels::ThreadPool must stop and join it before rethrowing, else std::terminate).
+  o.threads = 3;
+  check_every_failure("Session::create (3-thread pool)", session_scenario(*model_, o));
 }
 
 TEST_F(AllocFailure, SessionReferenceKernels) {

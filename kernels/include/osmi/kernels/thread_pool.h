@@ -39,6 +39,7 @@ class ThreadPool {
   }
 
  private:
+  void stop_and_join();  // stops and joins every started worker; idempotent
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
