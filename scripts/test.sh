@@ -6,12 +6,16 @@
 #   asan    AddressSanitizer + UBSan build, every test (halts on the first error, leaks included)
 #   tsan    ThreadSanitizer build of the threaded tests only: thread pool, packed GEMM/conv at
 #           2-3 threads, multi-thread sessions, two sessions on one model (CMakePresets.json tsan)
+#   cpu_variants  the aarch64/armhf kernel and dispatch tests again under qemu -cpu models without
+#           the optional ARMv8.2 extensions (scripts/test_cpu_variants.sh; reuses those builds)
 #   fuzz    every libFuzzer target for OSMI_FUZZ_SECONDS (default 30) s on its seed corpus
-# Usage: scripts/test.sh [stage ...]   (default: all six, in that order)
+#   cuda    when nvcc is installed: the CUDA backend builds (-Werror, sm_86/89/90) and its tests
+#           run; without a GPU the device tests report Skipped (exit code 77), never Passed
+# Usage: scripts/test.sh [stage ...]   (default: all eight, in that order)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 stages=("$@")
-[ ${#stages[@]} -gt 0 ] || stages=(host aarch64 armhf asan tsan fuzz)
+[ ${#stages[@]} -gt 0 ] || stages=(host aarch64 armhf cpu_variants asan tsan fuzz cuda)
 bash scripts/setup.sh
 jobs="$(nproc)"
 summary=""
@@ -31,8 +35,16 @@ for s in "${stages[@]}"; do
              ctest --preset asan -j "$jobs" ;;
     tsan)    bash scripts/build.sh tsan
              ctest --preset tsan -j "$jobs" ;;
+    cpu_variants) bash scripts/test_cpu_variants.sh ;;
     fuzz)    bash scripts/fuzz.sh "${OSMI_FUZZ_SECONDS:-30}" ;;
-    *) echo "unknown stage '$s' (host, aarch64, armhf, asan, tsan, fuzz)" >&2; exit 2 ;;
+    cuda)    if [ -x "${CUDACXX:-/usr/local/cuda/bin/nvcc}" ]; then
+               bash scripts/build_cuda.sh -j "$jobs" osmi_runtime osmi osmi_runtime_session_tests \
+                 osmi_cuda_plan_tests osmi_cuda_selection_tests osmi_cuda_gpu_tests
+               ctest --test-dir build/cuda -R '^cuda\.|^runtime\.Session\.' -j "$jobs" --output-on-failure
+             else
+               echo "cuda: no nvcc (CUDA toolkit not installed); stage skipped"
+             fi ;;
+    *) echo "unknown stage '$s' (host, aarch64, armhf, cpu_variants, asan, tsan, fuzz, cuda)" >&2; exit 2 ;;
   esac
   echo "=== stage $s passed in $(( $(date +%s) - start )) s ==="
   summary+=" $s $(( $(date +%s) - start ))s"

@@ -340,7 +340,9 @@ TEST(Session, OptionsValidation) {
   st = Session::create(*li.model, o, &s);
 #ifdef OSMI_HAVE_CUDA
   // Built with CUDA: either a device is there (the session works) or create names why not.
-  if (!st.ok()) EXPECT_EQ(st.message().rfind("no CUDA device visible: ", 0), 0u) << st.message();
+  if (!st.ok()) {
+    EXPECT_EQ(st.message().rfind("no CUDA device visible: ", 0), 0u) << st.message();
+  }
 #else
   EXPECT_EQ(st.code(), StatusCode::kUnimplemented);
   EXPECT_EQ(st.message(), "CUDA backend not built");
