@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets (clang, ASan + UBSan) and runs each for a bounded time on its seed
 # corpus. Usage: scripts/fuzz.sh [seconds per target, default 60]. A crash, leak or timeout makes
-# the script fail and leaves the reproducer in build/fuzz/artifacts/<target>/.
+# the script fail and leaves the reproducer in build/fuzz/artifacts/<target>/. The mutation seed is
+# fixed (OSMI_FUZZ_SEED, default 1) so a CI run is repeatable; set another seed to explore further.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SECS="${1:-60}"
@@ -22,7 +23,7 @@ cp tests/data/e2e_tiny/checkpoint.safetensors "$B/corpus/fuzz_safetensors/tiny.s
 status=0
 for t in fuzz_model_loader fuzz_safetensors fuzz_darknet fuzz_npy fuzz_ply; do
   log="$B/artifacts/$t/log.txt"
-  if "$B/fuzz/$t" "$B/corpus/$t" -max_total_time="$SECS" -timeout=20 -rss_limit_mb=3072 \
+  if "$B/fuzz/$t" "$B/corpus/$t" -seed="${OSMI_FUZZ_SEED:-1}" -max_total_time="$SECS" -timeout=20 -rss_limit_mb=3072 \
        -max_len=1100000 -print_final_stats=1 -artifact_prefix="$B/artifacts/$t/" >"$log" 2>&1; then
     runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
     echo "fuzz: $t ok, $runs executions in ${SECS}s"

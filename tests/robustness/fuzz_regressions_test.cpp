@@ -22,4 +22,26 @@ TEST(FuzzRegressions, PlyHugeVertexCountIsRefusedBeforeAllocating) {
                                 "header can hold (truncated?)");
 }
 
+// fuzz_ply, timeout: a binary header declaring an element twice, the first time with 5.5e13
+// records and no properties. A record without properties takes no bytes, so the reader looped
+// over 5.5e13 empty records.
+TEST(FuzzRegressions, PlyDuplicateElementIsRefused) {
+  const std::string path = kDir + "ply_timeout_duplicate_vertex_element.ply";
+  const double cam[3] = {0.1, 0.2, 0.3};
+  osmi::io::PlyNearest near;
+  const osmi::Status s = osmi::io::read_ply_nearest(path, cam, 3, 2, &near);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.message(), path + ": element 'vertex' is declared twice");
+}
+
+// The same hang without the duplicate: an element with a huge count and no properties.
+TEST(FuzzRegressions, PlyElementWithoutPropertiesIsRefused) {
+  const std::string path = kDir + "ply_timeout_empty_element.ply";
+  const double cam[3] = {0.1, 0.2, 0.3};
+  osmi::io::PlyNearest near;
+  const osmi::Status s = osmi::io::read_ply_nearest(path, cam, 3, 2, &near);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.message(), path + ": element 'face' has no properties");
+}
+
 }  // namespace
