@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include "../tools/stats/percentile.h"
+
 namespace {
 
 using Clock = std::chrono::steady_clock;
@@ -35,13 +37,7 @@ double time_ms(long reps, double* sink) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-double quantile(std::vector<double> v, double q) {  // linear interpolation, as numpy's default
-  std::sort(v.begin(), v.end());
-  const double pos = q * double(v.size() - 1);
-  const size_t lo = size_t(pos);
-  const size_t hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - double(lo)) * (v[hi] - v[lo]);
-}
+const auto quantile = osmi::stats::percentile;
 
 bool parse(const char* flag, const char* text, double lo, double hi, double* out) {
   char* end = nullptr;

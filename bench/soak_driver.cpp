@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "osmi/pipeline.h"
+#include "../tools/stats/percentile.h"
 
 namespace {
 
@@ -36,13 +37,7 @@ long minor_faults() {
   return ru.ru_minflt;
 }
 
-double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const double pos = q * double(v.size() - 1);
-  const size_t lo = static_cast<size_t>(pos), hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - double(lo)) * (v[hi] - v[lo]);
-}
+const auto quantile = osmi::stats::percentile;
 
 std::string loadavg() {
   std::ifstream f("/proc/loadavg");

@@ -23,6 +23,7 @@
 #include "osmi/osmi_model_generated.h"
 #include "osmi/kernels/dispatch.h"
 #include "osmi/session.h"
+#include "stats/percentile.h"
 
 #ifndef OSMI_BUILD_COMMIT
 #define OSMI_BUILD_COMMIT "unknown"
@@ -36,13 +37,7 @@ double ms_between(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
-// Linear interpolation between closest ranks (numpy's default "linear" method).
-double percentile(const std::vector<double>& sorted, double q) {
-  if (sorted.empty()) return 0;
-  const double pos = q * double(sorted.size() - 1);
-  const size_t lo = static_cast<size_t>(std::floor(pos)), hi = std::min(lo + 1, sorted.size() - 1);
-  return sorted[lo] + (pos - double(lo)) * (sorted[hi] - sorted[lo]);
-}
+const auto percentile = stats::percentile_sorted;
 
 struct Usage {
   long max_rss_kb;

@@ -21,6 +21,7 @@
 #include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
 #include "osmi/pipeline.h"
+#include "stats/percentile.h"
 
 namespace osmi::cli {
 namespace {
@@ -92,14 +93,6 @@ double mask_iou(const uint8_t* pred, const std::vector<uint8_t>& gt, size_t* pre
   return uni == 0 ? 1.0 : double(inter) / double(uni);
 }
 
-// Linear interpolation between order statistics (NumPy's default percentile).
-double percentile(std::vector<double> v, double q) {
-  std::sort(v.begin(), v.end());
-  const double pos = q / 100.0 * double(v.size() - 1);
-  const size_t lo = static_cast<size_t>(std::floor(pos));
-  const size_t hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - double(lo)) * (v[hi] - v[lo]);
-}
 
 void progress(size_t done, size_t total) {
   constexpr int kWidth = 40;
@@ -215,7 +208,7 @@ int cmd_eval(const std::vector<std::string>& argv) {
     lat.push_back(r.total_ms);
   }
   const double miou = 100.0 * sum_iou / n, p5 = 100.0 * double(above5) / n, p7 = 100.0 * double(above7) / n;
-  const double mean_pml = sum_pml / n, p50 = percentile(lat, 50), p99 = percentile(lat, 99);
+  const double mean_pml = sum_pml / n, p50 = stats::percentile(lat, 0.50), p99 = stats::percentile(lat, 0.99);
   if (args.has("--json")) {
     nlohmann::json per = nlohmann::json::array();
     for (const SampleResult& r : results) per.push_back({{"id", r.id}, {"iou", r.iou}, {"pml", r.pml}, {"mask_area", r.mask_area}, {"total_ms", r.total_ms}});
