@@ -397,15 +397,19 @@ def select_nearest(xyz: np.ndarray, camera, k: int = N_NEAR) -> np.ndarray:
     return order[:k]
 
 
-def generate_sample(split: str, seed: int, index: int, p_single: float = 0.0) -> Dict:
-    """One scene; p_single is the probability of a 1-object scene (the curriculum's easy mode)."""
+def generate_sample(split: str, seed: int, index: int, p_single: float = 0.0, max_objects: int = 3) -> Dict:
+    """One scene; p_single is the probability of a 1-object scene (the curriculum's easy mode); max_objects
+    (2 or 3) caps the in-frame objects of the other scenes (the curriculum's middle stage). The defaults
+    (val, test, the on-disk datasets) draw 2 or 3 objects with equal probability."""
+    if max_objects not in (2, 3):
+        raise ValueError(f"max_objects must be 2 or 3, got {max_objects}")
     if split not in SPLIT_IDS:
         raise ValueError(f"unknown split '{split}' (train, val or test)")
     rng = np.random.default_rng([SPLIT_IDS[split], seed, index])
     palettes = TEST_PALETTES if split == "test" else TRAIN_PALETTES
     for _ in range(100):
         single = rng.random() < p_single
-        n_in = 1 if single else int(rng.integers(2, 4))
+        n_in = 1 if single else min(int(rng.integers(2, 4)), max_objects)
         oof = (not single) and rng.random() < P_OUT_OF_FRAME
         dup = None
         if oof:

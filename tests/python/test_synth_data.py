@@ -247,6 +247,30 @@ class TrainPieceTest(unittest.TestCase):
         self.assertAlmostEqual(train.p_single(999, 1000), 0.1)
         self.assertAlmostEqual(train.lr_factor(train.WARMUP - 1, 1000), 1.0)
         self.assertAlmostEqual(train.lr_factor(1000, 1000), 0.1)
+        # staged curriculum: 1 object, then at most 2, then the test distribution's 2-3
+        self.assertEqual([train.max_objects(s, 1000) for s in (0, 349, 350, 999)], [2, 2, 3, 3])
+        self.assertAlmostEqual(train.p_single(300, 1000), 0.25)
+        # constant lr for the first half (session 2's cosine reached its floor while val still rose)
+        self.assertEqual(train.lr_factor(499, 1000), 1.0)
+        self.assertLess(train.lr_factor(750, 1000), 1.0)
+        self.assertGreater(train.lr_factor(750, 1000), 0.1)
+
+    def test_max_objects_caps_scenes(self):
+        counts = {sd.generate_sample("train", 3, i, 0.0, max_objects=2)["num_objects"] for i in range(12)}
+        self.assertEqual(counts, {2})
+        with self.assertRaises(ValueError):
+            sd.generate_sample("train", 3, 0, 0.0, max_objects=4)
+
+    def test_rank_shares_make_the_global_batch(self):
+        """Data-parallel training sees the same 32 samples per step as one process, split in rank order."""
+        from config import load_config
+        from osmi3d import OSMI3D
+        names = OSMI3D(load_config("demo")).input_names()
+        one_x, one_y = train.train_batch(5, 400, 1000, names, 0, 1)
+        parts = [train.train_batch(5, 400, 1000, names, r, 2) for r in range(2)]
+        self.assertTrue(torch.equal(one_y, torch.cat([p[1] for p in parts])))
+        for n in names:
+            self.assertTrue(torch.equal(one_x[n], torch.cat([p[0][n] for p in parts])), n)
 
 
 if __name__ == "__main__":
