@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Whole-model benchmark (issue 4): `osmi bench` on the paper config (B = 1, 139 GMAC) next to the
+# PyTorch 1.13 reference at its best (bench/model_peer.py) on the same checkpoint, at 1 and 2
+# threads, in one run, with the FMA peak measured in the same run (gemm_bench's probe).
+# Writes bench/results/model.md and model.json.
+#   bench/run_model.sh [BUILD_DIR=build/release] [OSMI_ITERS=10] [TORCH_RUNS=5]
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+cd "$root"
+B="${1:-build/release}"
+ITERS="${2:-10}"
+RUNS="${3:-5}"
+CFG="${OSMI_MODEL_CONFIG:-paper}"   # another config (tiny, demo) only to try the script quickly
+for t in tools/osmi converter/osmi-convert bench/gemm_bench; do
+  [ -x "$B/$t" ] || { echo "run_model.sh: $B/$t is missing (build a Release tree first)" >&2; exit 1; }
+done
+mkdir -p out/bench bench/results
+tmp="$(mktemp -d)"
+trap 'rm -rf "$tmp"' EXIT
+ck=out/bench/$CFG.safetensors
+model=out/bench/$CFG.osmi
+[ -f "$ck" ] || /usr/bin/python3 models/make_checkpoint.py --config "$CFG" --seed 0 -o "$ck" >/dev/null
+[ -f "$model" ] || "$B/converter/osmi-convert" --weights "$ck" -o "$model" >/dev/null
+export OMP_WAIT_POLICY=PASSIVE
+load_before=$(cut -d' ' -f1-3 /proc/loadavg)
+"$B/bench/gemm_bench" --benchmark_filter='^$' > "$tmp/peak.txt" 2>&1 || true
+grep -q "measured single-core FMA peak" "$tmp/peak.txt" || { echo "run_model.sh: no FMA peak from gemm_bench" >&2; exit 1; }
+for t in 1 2; do
+  "$B/tools/osmi" bench --model "$model" --iters "$ITERS" --warmup 2 --threads "$t" --json > "$tmp/osmi_$t.json"
+done
+/usr/bin/python3 bench/model_peer.py --checkpoint "$ck" --threads 1,2 --runs "$RUNS" --json "$tmp/torch.json"
+/usr/bin/python3 models/count.py --config "$CFG" --json > "$tmp/count.json"
+load_after=$(cut -d' ' -f1-3 /proc/loadavg)
+/usr/bin/python3 bench/report_model.py --peak "$tmp/peak.txt" --osmi "$tmp/osmi_1.json" "$tmp/osmi_2.json" \
+  --torch "$tmp/torch.json" --count "$tmp/count.json" --config "$CFG" --load "$load_before" "$load_after" \
+  --md bench/results/model.md --json bench/results/model.json
+echo "wrote bench/results/model.md"
