@@ -107,6 +107,36 @@ void pack_rows(const float* x, int ld, int rows, int mr_max, int kc, float* dst)
               kc, dst + static_cast<size_t>(t0) * kc);
 }
 
+inline void prefetch_l2(const float* p) { __builtin_prefetch(p, 0, 2); }
+
+// The W slice the chunk uses after (kb, ct): the next K block of this column tile inside the
+// super-block, else the first K block of the next column tile; none after the last.
+struct NextSlice {
+  const float* panel[2] = {nullptr, nullptr};
+  int lines_per_panel = 1;  // 64-byte lines = K steps (16 floats per panel row)
+  int lines = 0;
+};
+NextSlice next_slice(const GemmJob& j, int ks0, int ksz, int kb, int ct, int c_tile_end, int tile_cols,
+                     int panels) {
+  NextSlice s;
+  int kk, p;
+  if ((kb + 1) * kKc < ksz) {
+    kk = ks0 + (kb + 1) * kKc;
+    p = ct * tile_cols / kGemmNr;
+  } else if (ct + 1 < c_tile_end) {
+    kk = ks0;
+    p = (ct + 1) * tile_cols / kGemmNr;
+  } else {
+    return s;
+  }
+  const int np = std::min(tile_cols / kGemmNr, panels - p);
+  const size_t panel_floats = static_cast<size_t>(kGemmNr) * j.k;
+  s.lines_per_panel = std::min(kKc, j.k - kk);
+  for (int q = 0; q < np; ++q) s.panel[q] = j.w + (p + q) * panel_floats + static_cast<size_t>(kk) * kGemmNr;
+  s.lines = np * s.lines_per_panel;
+  return s;
+}
+
 void gemm_chunk(const GemmJob& j, int chunk, int thread, float* pack) {
   const UkTable& t = *j.t;
   const GemmPlan& pl = j.plan;
@@ -154,8 +184,16 @@ void gemm_chunk(const GemmJob& j, int chunk, int thread, float* pack) {
         g.b = j.w + p0 * panel_floats + static_cast<size_t>(kk0) * kGemmNr;
         g.load_c = kk0 != 0;
         g.epilogue = kk0 + kKc >= j.k;
+        const NextSlice next = next_slice(j, ks0, ksz, kb, ct, c_tile_end, pl.tile_cols, panels);
+        const int row_tiles = (rows + t.mr_max - 1) / t.mr_max;
+        const int lines_per_call = (next.lines + row_tiles - 1) / row_tiles;
+        int line = 0;
         for (int r0 = r_begin; r0 < r_end; r0 += t.mr_max) {
           const int mr = std::min(t.mr_max, r_end - r0);
+          // Pull a share of the next W slice into L2 while this one is in use, so the first row
+          // tile of the next slice does not wait on L3/DRAM for each of its 32 KiB.
+          for (int e = std::min(next.lines, line + lines_per_call); line < e; ++line)
+            prefetch_l2(next.panel[line / next.lines_per_panel] + (line % next.lines_per_panel) * 16);
           g.a = direct ? j.x + static_cast<size_t>(r0) * j.ldx + kk0
                        : pack + kb * sub_block + static_cast<size_t>(r0 - r_begin) * g.kc;
           g.a_stride = static_cast<size_t>(mr);
