@@ -5,7 +5,7 @@
 // Optimized mode (default): Conv2d, Linear, LayerNorm, GroupNorm, MHA and the transformer layers
 // run on the packed SIMD kernels (kernels/gemm.h, conv.h, attention.h, transformer.h, norm.h)
 // over the Session's ThreadPool; the small remaining ops (pooling, concat, layout, positional
-// encoding, sigmoid, max, fill, Sinkhorn) on the reference kernels. Weights stored in the layout
+// encoding, sigmoid, max, fill) on the reference kernels; Sinkhorn on the SIMD sinkhorn_points. Weights stored in the layout
 // a kernel reads (Tensor.packing) are used in place from the mapping; a row-major weight that a
 // packed kernel reads is packed once here into session-owned memory (a file converted before
 // packing existed, or a test model). An MHA / transformer layer whose width is not a multiple of
@@ -35,6 +35,7 @@
 #include "osmi/kernels/gemm.h"
 #include "osmi/kernels/norm.h"
 #include "osmi/kernels/reference.h"
+#include "osmi/kernels/sinkhorn.h"
 #include "osmi/kernels/thread_pool.h"
 #include "osmi/kernels/transformer.h"
 
@@ -68,12 +69,14 @@ struct PGroupNormStep { bool tokens; int rows, cols, groups; const float *x, *ga
 struct PMhaStep { k::MhaShape s; k::MhaPackedWeights w; const float *q, *qpos, *kv, *kpos; float *out, *scratch; };
 struct PEncoderStep { int l, e, heads, ff; float eps; k::EncoderLayerPacked w; const float *x, *pos; float *y, *scratch; };
 struct PDecoderStep { int lq, lk, e, heads, ff; float eps; k::DecoderLayerPacked w; const float *tgt, *mem, *qpos, *mpos; float *y, *scratch; };
+// scratch holds doubles; float* so the shared session buffer can be patched in like the others
+struct PSinkhornStep { int n1, n2; const float *src, *dst; double reg; int max_iter; double tol; float* scratch; float* cost; };
 
 using StepArgs = std::variant<ConvStep, AvgPoolStep, ConcatStep, ToTokensStep, LinearStep,
                               LayerNormStep, GroupNormStep, MhaStep, EncoderStep, DecoderStep,
                               PosEncStep, SigmoidStep, MaxStep, FillStep, SinkhornStep,
                               PConvStep, PLinearStep, PLayerNormStep, PGroupNormStep, PMhaStep,
-                              PEncoderStep, PDecoderStep>;
+                              PEncoderStep, PDecoderStep, PSinkhornStep>;
 struct Step {
   StepArgs args;
   int stage;
@@ -103,15 +106,26 @@ void execute(const MaxStep& a, ThreadPool*) { k::max_over_axis_ref(a.rows, a.col
 void execute(const FillStep& a, ThreadPool*) {
   for (size_t i = 0; i < a.n; ++i) a.y[i] = a.value;
 }
+// The Sinkhorn kernels work in float64 (spec §11); the point sets are widened into the scratch
+// first. Reference mode runs sinkhorn_points_ref, optimized mode the SIMD sinkhorn_points (same
+// schedule and stopping rule; rounding differences only, sinkhorn.h).
+double* widen_points(int n1, const float* s, int n2, const float* d, double* scratch) {
+  for (int i = 0; i < 2 * n1; ++i) scratch[i] = s[i];
+  for (int i = 0; i < 2 * n2; ++i) scratch[2 * static_cast<size_t>(n1) + i] = d[i];
+  return scratch + 2 * (static_cast<size_t>(n1) + static_cast<size_t>(n2));
+}
 void execute(const SinkhornStep& a, ThreadPool*) {
-  // The kernel works in float64 (spec §11); the point sets are widened into the scratch first.
-  double* src = a.scratch;
-  double* dst = src + 2 * static_cast<size_t>(a.n1);
-  double* rest = dst + 2 * static_cast<size_t>(a.n2);
-  for (int i = 0; i < 2 * a.n1; ++i) src[i] = a.src[i];
-  for (int i = 0; i < 2 * a.n2; ++i) dst[i] = a.dst[i];
+  double* rest = widen_points(a.n1, a.src, a.n2, a.dst, a.scratch);
+  const double* src = a.scratch;
   const k::SinkhornResult r =
-      k::sinkhorn_points_ref(a.n1, src, a.n2, dst, a.reg, a.max_iter, a.tol, rest);
+      k::sinkhorn_points_ref(a.n1, src, a.n2, src + 2 * static_cast<size_t>(a.n1), a.reg, a.max_iter, a.tol, rest);
+  a.cost[0] = static_cast<float>(r.cost);
+}
+void execute(const PSinkhornStep& a, ThreadPool*) {
+  double* base = reinterpret_cast<double*>(a.scratch);
+  double* rest = widen_points(a.n1, a.src, a.n2, a.dst, base);
+  const k::SinkhornResult r =
+      k::sinkhorn_points(a.n1, base, a.n2, base + 2 * static_cast<size_t>(a.n1), a.reg, a.max_iter, a.tol, rest);
   a.cost[0] = static_cast<float>(r.cost);
 }
 void execute(const PConvStep& a, ThreadPool* pool) {
@@ -300,6 +314,8 @@ bool runs_packed(const Model& m, const fb::Op& op) {
       return op.options_as_TransformerEncoderLayerOptions()->d_model() % k::kGemmNr == 0;
     case fb::OpOptions::TransformerDecoderLayerOptions:
       return op.options_as_TransformerDecoderLayerOptions()->d_model() % k::kGemmNr == 0;
+    case fb::OpOptions::SinkhornOptions:
+      return true;
     default:
       (void)m;
       return false;
@@ -507,6 +523,15 @@ Step CpuBackend::bind(const fb::Op& op) {
       return Step{PDecoderStep{lq, lk, o.d_model(), o.nhead(), o.dim_ff(), o.eps(), wts,
                                in(op, 0), in(op, 1), opt_in(op, o.has_query_pos(), 2),
                                opt_in(op, o.has_memory_pos(), mpos), out(op), sc},
+                  stage, extra};
+    }
+    case fb::OpOptions::SinkhornOptions: {
+      const auto& o = *op.options_as_SinkhornOptions();
+      const int n1 = dim(x0, 0), n2 = dim(op.inputs()->Get(1), 0);
+      const size_t doubles = 2 * (static_cast<size_t>(n1) + static_cast<size_t>(n2)) +
+                             k::sinkhorn_points_scratch_doubles_simd(n1, n2);
+      float* sc = opt_scratch(op, doubles * (sizeof(double) / sizeof(float)), &extra);
+      return Step{PSinkhornStep{n1, n2, in(op, 0), in(op, 1), o.reg(), o.max_iter(), o.tol(), sc, out(op)},
                   stage, extra};
     }
     default: break;

@@ -18,6 +18,7 @@
 #include "cli/frame_source.h"
 #include "io/dataset.h"
 #include "osmi/kernels/reference.h"
+#include "osmi/kernels/sinkhorn.h"
 #include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
 #include "osmi/pipeline.h"
@@ -187,9 +188,9 @@ int cmd_eval(const std::vector<std::string>& argv) {
       gt_norm[2 * k] = s.gt_polygon[2 * k] / double(fr.width);
       gt_norm[2 * k + 1] = s.gt_polygon[2 * k + 1] / double(fr.height);
     }
-    ot_scratch.resize(kernels::sinkhorn_points_scratch_doubles(n1, n2));
-    const kernels::SinkhornResult ot = kernels::sinkhorn_points_ref(n1, pred.data(), n2, gt_norm.data(), cfg.pml_reg(),
-                                                                    1000, 1e-9, ot_scratch.data());
+    ot_scratch.resize(kernels::sinkhorn_points_scratch_doubles_simd(n1, n2));
+    const kernels::SinkhornResult ot = kernels::sinkhorn_points(n1, pred.data(), n2, gt_norm.data(), cfg.pml_reg(),
+                                                                1000, 1e-9, ot_scratch.data());
     if (!std::isfinite(ot.cost)) throw std::runtime_error(names.prefix + "PML is not finite");
     r.pml = ot.cost;
     results.push_back(r);

@@ -9,6 +9,7 @@
 #include "cli/commands.h"
 #include "io/npy.h"
 #include "osmi/kernels/reference.h"
+#include "osmi/kernels/sinkhorn.h"
 
 namespace osmi::cli {
 namespace {
@@ -40,9 +41,11 @@ int cmd_ot(const std::vector<std::string>& argv) {
   const double tol = args.number("--tol", 1e-9, 0.0, 1e6);
   if (double(n1) * n2 > 1e8) throw ArgError("problem too large: " + std::to_string(n1) + "x" + std::to_string(n2));
 
-  std::vector<double> scratch(kernels::sinkhorn_points_scratch_doubles(n1, n2));
-  kernels::SinkhornResult r = kernels::sinkhorn_points_ref(n1, src.data(), n2, dst.data(), reg,
-                                                           static_cast<int>(iters), tol, scratch.data());
+  // The vectorised kernel on the active ISA (OSMI_ISA=scalar forces its scalar path); it runs the
+  // reference's exact schedule and stopping rule, differing from sinkhorn_points_ref by rounding only.
+  std::vector<double> scratch(kernels::sinkhorn_points_scratch_doubles_simd(n1, n2));
+  kernels::SinkhornResult r = kernels::sinkhorn_points(n1, src.data(), n2, dst.data(), reg,
+                                                       static_cast<int>(iters), tol, scratch.data());
   if (!std::isfinite(r.cost)) throw std::runtime_error("Sinkhorn produced a non-finite cost (reg too small?)");
   if (args.has("--json")) {
     nlohmann::json j = {{"cost", r.cost}, {"iterations", r.iterations}, {"marginal_error", r.marginal_error},
