@@ -11,8 +11,11 @@ namespace osmi::kernels::detail {
 
 void f16w_tile_neon(const float* const rows[kF16wMr], int k, const uint16_t* panel,
                     float out[kF16wMr][16]) {
+  // All loops over acc unroll, so it stays in registers (a run-time index spills it every k step).
   float32x4_t acc[kF16wMr][4];
+#pragma GCC unroll 6
   for (int r = 0; r < kF16wMr; ++r)
+#pragma GCC unroll 4
     for (int q = 0; q < 4; ++q) acc[r][q] = vdupq_n_f32(0.0f);
   const uint16_t* b = panel;
   for (int kk = 0; kk < k; ++kk, b += 16) {
@@ -29,7 +32,9 @@ void f16w_tile_neon(const float* const rows[kF16wMr], int k, const uint16_t* pan
       acc[r][3] = vfmaq_n_f32(acc[r][3], b3, a);
     }
   }
+#pragma GCC unroll 6
   for (int r = 0; r < kF16wMr; ++r)
+#pragma GCC unroll 4
     for (int q = 0; q < 4; ++q) vst1q_f32(out[r] + 4 * q, acc[r][q]);
 }
 

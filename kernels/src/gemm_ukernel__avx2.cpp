@@ -80,6 +80,9 @@ struct Avx2Kernel {
           }
       }
       if (g.act == Act::Sigmoid) {
+        // Every loop over acc must unroll: one run-time index puts the whole array in memory and
+        // GCC then stores all 12 accumulators on every k step of the main loop (2x slower).
+#pragma GCC unroll 8
         for (int i = 0; i < MR; ++i) {
           _mm256_maskstore_ps(g.c + i * g.ldc, m0, acc[i][0]);
           _mm256_maskstore_ps(g.c + i * g.ldc + 8, m1, acc[i][1]);

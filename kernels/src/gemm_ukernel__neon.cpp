@@ -1,6 +1,8 @@
-// NEON (aarch64) GEMM micro-kernels: MR (1..6) rows x one panel of 16 columns (four q registers).
-// The 6x16 tile holds 24 accumulators + 4 of B + 1 of A = 29 of 32 q registers; per k step 24
-// FMLA (by scalar) against 4 vector loads and one scalar-ish load per row.
+// NEON GEMM micro-kernels: MR rows x one panel of 16 columns (four q registers).
+// aarch64: MR 1..6; the 6x16 tile holds 24 accumulators + 4 of B + 1 of A = 29 of 32 q registers;
+// per k step 24 FMLA (by scalar) against 4 vector loads and one scalar-ish load per row.
+// 32-bit ARM has 16 q registers: MR 1..2 (8 accumulators + 4 of B); a 6x16 tile there spilled
+// ~190 q registers to the stack per k step (tests/kernels/check_hot_loops.py).
 // Compiled only for ARM targets (kernels/CMakeLists.txt file-name convention); checked under
 // qemu by tests/kernels/gemm_conv_cross_check.cpp (see its header).
 #include <arm_neon.h>
@@ -19,14 +21,21 @@ inline float32x4_t fma_n(float32x4_t acc, float32x4_t b, float s) {
 #elif defined(__ARM_FEATURE_FMA)
   return vfmaq_f32(acc, b, vdupq_n_f32(s));
 #else
-  return vmlaq_n_f32(acc, b, s);
+  // (the armhf build: its NEON files get -mfpu=neon, so no FMA.) Not vmlaq_n_f32: the by-scalar
+  // form needs the scalar in d0-d15, which pushed accumulators of the 2x16 tile onto the stack on
+  // every k step (12 stores; 4 with a broadcast q register). Same separately rounded result.
+  return vmlaq_f32(acc, b, vdupq_n_f32(s));
 #endif
 }
 
 template <int MR>
 void neon_full(const UkArgs& g) {
+  // Every loop over acc is unrolled: one run-time index would put the array in memory, and GCC
+  // then stores the accumulators on every k step (the AVX2 kernel lost 1.45x that way).
   float32x4_t acc[MR][4];
+#pragma GCC unroll 8
   for (int i = 0; i < MR; ++i)
+#pragma GCC unroll 4
     for (int q = 0; q < 4; ++q)
       acc[i][q] = g.load_c ? vld1q_f32(g.c + i * g.ldc + 4 * q) : vdupq_n_f32(0.0f);
   const float* a = g.a;
@@ -47,7 +56,9 @@ void neon_full(const UkArgs& g) {
     b += 16;
   }
   if (g.epilogue) {
+#pragma GCC unroll 8
     for (int i = 0; i < MR; ++i)
+#pragma GCC unroll 4
       for (int q = 0; q < 4; ++q) {
         float32x4_t v = acc[i][q];
         if (g.bias) v = vaddq_f32(v, g.bias_per_row ? vdupq_n_f32(g.bias[i]) : vld1q_f32(g.bias + 4 * q));
@@ -61,7 +72,9 @@ void neon_full(const UkArgs& g) {
         acc[i][q] = v;
       }
   }
+#pragma GCC unroll 8
   for (int i = 0; i < MR; ++i)
+#pragma GCC unroll 4
     for (int q = 0; q < 4; ++q) vst1q_f32(g.c + i * g.ldc + 4 * q, acc[i][q]);
   if (g.epilogue && g.act == Act::Sigmoid) finish_sigmoid_tile(g, MR);
 }
@@ -78,7 +91,11 @@ struct NeonKernel {
 }  // namespace
 
 const UkTable& ukernels_neon() {
+#if defined(__aarch64__)
   static constexpr UkTable t = make_table<NeonKernel, 6, 1>(Isa::Neon, 256);
+#else
+  static constexpr UkTable t = make_table<NeonKernel, 2, 1>(Isa::Neon, 256);
+#endif
   return t;
 }
 

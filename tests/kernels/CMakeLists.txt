@@ -74,3 +74,18 @@ add_test(NAME kernels.gemm_conv_cross_check COMMAND osmi_gemm_conv_cross_check)
 add_executable(osmi_attention_alloc_test attention_alloc_test.cpp)
 target_link_libraries(osmi_attention_alloc_test PRIVATE osmi_test_alloc_counter osmi_kernels GTest::gtest_main)
 gtest_discover_tests(osmi_attention_alloc_test TEST_PREFIX "kernels." DISCOVERY_TIMEOUT 30)
+
+# Micro-kernel accumulators stay in registers in the k loop (check_hot_loops.py disassembles the
+# kernels library). Only optimised, uninstrumented builds: sanitizers and -O0 spill by design.
+if(CMAKE_BUILD_TYPE MATCHES "^(Release|RelWithDebInfo)$" AND NOT CMAKE_CXX_FLAGS MATCHES "-fsanitize"
+   AND CMAKE_OBJDUMP)
+  set(osmi_hot_loop_args --objdump ${CMAKE_OBJDUMP} --also f16w_tile)
+  if(CMAKE_SYSTEM_PROCESSOR MATCHES "aarch64|arm64")
+    list(APPEND osmi_hot_loop_args --skip ScalarKernel --max-stores 2)  # 6x16 NEON: 29 of 32 q regs
+  elseif(CMAKE_SYSTEM_PROCESSOR MATCHES "^arm")
+    list(APPEND osmi_hot_loop_args --skip ScalarKernel --max-stores 4)  # 16 q registers
+  endif()
+  add_test(NAME kernels.hot_loops_keep_accumulators_in_registers
+           COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/check_hot_loops.py
+                   $<TARGET_FILE:osmi_kernels> ${osmi_hot_loop_args})
+endif()
