@@ -60,7 +60,9 @@ struct PosEncStep { int h, w, feats; float temperature, scale, eps; float* p; };
 struct SigmoidStep { size_t n; const float* x; float* y; };
 struct MaxStep { int rows, cols, axis; const float* x; float* y; };
 struct FillStep { size_t n; float value; float* y; };
-struct SinkhornStep { int n1, n2; const float *src, *dst; double reg; int max_iter; double tol; double* scratch; float* cost; };
+// simd: optimized mode's sinkhorn_points, else sinkhorn_points_ref. scratch holds doubles; it is a
+// float* so the shared session buffer can be patched in like the other steps' scratch.
+struct SinkhornStep { int n1, n2; const float *src, *dst; double reg; int max_iter; double tol; bool simd; float* scratch; float* cost; };
 // ---- optimized steps (pool from the backend) ----
 struct PConvStep { k::Conv2dShape s; const float *x, *w, *b, *res; k::Act act; float slope; float *y, *scratch; };
 struct PLinearStep { int m, n, kk; const float *x, *w; k::GemmEpilogue ep; float* y; };
@@ -69,14 +71,12 @@ struct PGroupNormStep { bool tokens; int rows, cols, groups; const float *x, *ga
 struct PMhaStep { k::MhaShape s; k::MhaPackedWeights w; const float *q, *qpos, *kv, *kpos; float *out, *scratch; };
 struct PEncoderStep { int l, e, heads, ff; float eps; k::EncoderLayerPacked w; const float *x, *pos; float *y, *scratch; };
 struct PDecoderStep { int lq, lk, e, heads, ff; float eps; k::DecoderLayerPacked w; const float *tgt, *mem, *qpos, *mpos; float *y, *scratch; };
-// scratch holds doubles; float* so the shared session buffer can be patched in like the others
-struct PSinkhornStep { int n1, n2; const float *src, *dst; double reg; int max_iter; double tol; float* scratch; float* cost; };
 
 using StepArgs = std::variant<ConvStep, AvgPoolStep, ConcatStep, ToTokensStep, LinearStep,
                               LayerNormStep, GroupNormStep, MhaStep, EncoderStep, DecoderStep,
                               PosEncStep, SigmoidStep, MaxStep, FillStep, SinkhornStep,
                               PConvStep, PLinearStep, PLayerNormStep, PGroupNormStep, PMhaStep,
-                              PEncoderStep, PDecoderStep, PSinkhornStep>;
+                              PEncoderStep, PDecoderStep>;
 struct Step {
   StepArgs args;
   int stage;
@@ -109,23 +109,15 @@ void execute(const FillStep& a, ThreadPool*) {
 // The Sinkhorn kernels work in float64 (spec §11); the point sets are widened into the scratch
 // first. Reference mode runs sinkhorn_points_ref, optimized mode the SIMD sinkhorn_points (same
 // schedule and stopping rule; rounding differences only, sinkhorn.h).
-double* widen_points(int n1, const float* s, int n2, const float* d, double* scratch) {
-  for (int i = 0; i < 2 * n1; ++i) scratch[i] = s[i];
-  for (int i = 0; i < 2 * n2; ++i) scratch[2 * static_cast<size_t>(n1) + i] = d[i];
-  return scratch + 2 * (static_cast<size_t>(n1) + static_cast<size_t>(n2));
-}
 void execute(const SinkhornStep& a, ThreadPool*) {
-  double* rest = widen_points(a.n1, a.src, a.n2, a.dst, a.scratch);
-  const double* src = a.scratch;
+  double* src = reinterpret_cast<double*>(a.scratch);
+  double* dst = src + 2 * static_cast<size_t>(a.n1);
+  double* rest = dst + 2 * static_cast<size_t>(a.n2);
+  for (int i = 0; i < 2 * a.n1; ++i) src[i] = a.src[i];
+  for (int i = 0; i < 2 * a.n2; ++i) dst[i] = a.dst[i];
   const k::SinkhornResult r =
-      k::sinkhorn_points_ref(a.n1, src, a.n2, src + 2 * static_cast<size_t>(a.n1), a.reg, a.max_iter, a.tol, rest);
-  a.cost[0] = static_cast<float>(r.cost);
-}
-void execute(const PSinkhornStep& a, ThreadPool*) {
-  double* base = reinterpret_cast<double*>(a.scratch);
-  double* rest = widen_points(a.n1, a.src, a.n2, a.dst, base);
-  const k::SinkhornResult r =
-      k::sinkhorn_points(a.n1, base, a.n2, base + 2 * static_cast<size_t>(a.n1), a.reg, a.max_iter, a.tol, rest);
+      a.simd ? k::sinkhorn_points(a.n1, src, a.n2, dst, a.reg, a.max_iter, a.tol, rest)
+             : k::sinkhorn_points_ref(a.n1, src, a.n2, dst, a.reg, a.max_iter, a.tol, rest);
   a.cost[0] = static_cast<float>(r.cost);
 }
 void execute(const PConvStep& a, ThreadPool* pool) {
@@ -437,8 +429,7 @@ Step CpuBackend::bind_reference(const fb::Op& op) const {
     case fb::OpOptions::SinkhornOptions: {
       const auto& o = *op.options_as_SinkhornOptions();
       return step(SinkhornStep{dim(x0, 0), dim(op.inputs()->Get(1), 0), in(op, 0), in(op, 1),
-                               o.reg(), o.max_iter(), o.tol(),
-                               reinterpret_cast<double*>(scratch(op)), out(op)});
+                               o.reg(), o.max_iter(), o.tol(), false, scratch(op), out(op)});
     }
     case fb::OpOptions::NONE: break;
   }
@@ -531,7 +522,7 @@ Step CpuBackend::bind(const fb::Op& op) {
       const size_t doubles = 2 * (static_cast<size_t>(n1) + static_cast<size_t>(n2)) +
                              k::sinkhorn_points_scratch_doubles_simd(n1, n2);
       float* sc = opt_scratch(op, doubles * (sizeof(double) / sizeof(float)), &extra);
-      return Step{PSinkhornStep{n1, n2, in(op, 0), in(op, 1), o.reg(), o.max_iter(), o.tol(), sc, out(op)},
+      return Step{SinkhornStep{n1, n2, in(op, 0), in(op, 1), o.reg(), o.max_iter(), o.tol(), true, sc, out(op)},
                   stage, extra};
     }
     default: break;

@@ -165,8 +165,6 @@ Status read_ply_nearest(const std::string& path, const double camera[3], size_t 
       if (e.name.empty() || count < 0 || ls.fail()) return bad(path, "malformed element line '" + line + "'");
       for (const Element& prev : elements)
         if (prev.name == e.name) return bad(path, "element '" + e.name + "' is declared twice");
-      if (!elements.empty() && elements.back().props.empty() && elements.back().count > 0)
-        return bad(path, "element '" + elements.back().name + "' has no properties");
       e.count = static_cast<uint64_t>(count);
       elements.push_back(e);
     } else if (kw == "property") {
@@ -195,8 +193,8 @@ Status read_ply_nearest(const std::string& path, const double camera[3], size_t 
   if (format.empty()) return bad(path, "header has no format line");
   // A record without properties occupies no bytes, so a huge count of them would be "read" forever
   // (fuzz_ply found one); PLY gives such an element no meaning, so it is refused.
-  if (!elements.empty() && elements.back().props.empty() && elements.back().count > 0)
-    return bad(path, "element '" + elements.back().name + "' has no properties");
+  for (const Element& e : elements)
+    if (e.props.empty() && e.count > 0) return bad(path, "element '" + e.name + "' has no properties");
   const bool ascii = format == "ascii";
 
   size_t vi = elements.size();
