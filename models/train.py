@@ -211,7 +211,8 @@ class Trainer:
         return [v for part in parts for v in part]
 
     def evaluate_val(self, branch: str) -> None:
-        # every rank scores its slice of the validation set (rank::world); the IoUs are gathered in order
+        # every rank scores its slice of the validation set (rank::world); the gathered IoUs are in rank
+        # order, not sample order, which the means and precisions do not depend on
         res = evaluate.evaluate(self.core, self.val[self.rank::self.world], with_pml=False)
         self.core.train()
         ious = self._gather(res["ious"])

@@ -7,7 +7,7 @@ import os
 import tempfile
 import unittest
 
-import osmi_test_util  # noqa: F401
+import osmi_test_util  # noqa: F401  (puts models/ on sys.path)
 import train
 
 

@@ -94,7 +94,6 @@ double mask_iou(const uint8_t* pred, const std::vector<uint8_t>& gt, size_t* pre
   return uni == 0 ? 1.0 : double(inter) / double(uni);
 }
 
-
 void progress(size_t done, size_t total) {
   constexpr int kWidth = 40;
   const int filled = static_cast<int>(kWidth * done / total);
