@@ -1,8 +1,9 @@
 // Implicit-GEMM convolution on the GEMM micro-kernels (see conv.h for the layout).
 //
-// Per chunk (a block of <= 128 output pixels x a range of 12-channel tiles, one pool task):
+// Per chunk (a block of <= 128 output pixels, or of a small image one block per thread, x a
+// range of 12-channel tiles, one pool task):
 //   for each K block of 256 rows of the im2col matrix:
-//     build col[K block][pixel block] as 16-pixel panels in the thread's scratch (128 KiB, L2)
+//     build col[K block][pixel block] as 16-pixel panels in the thread's scratch (<= 384 KiB, L2)
 //     for each 32-pixel (AVX-512) / 16-pixel column tile:  // col slice 256 x 32 = 32 KiB: L1
 //       for each channel tile (mr rows):     // weight K block (cout x 256, <= 1.8 MiB) from L2
 //         micro-kernel, C = y[co][p] with ldc = oh*ow: NCHW rows, bias per row
@@ -27,6 +28,7 @@ using detail::UkTable;
 
 constexpr int kConvKc = 256;
 constexpr int kPixBlock = 128;
+constexpr int kMaxSingleBlock = 384;  // col block 384 x 256 = 384 KiB, still in L2
 constexpr int kPanel = 16;
 constexpr int kTilesPerCoBlock = 32;  // 384 channels
 
@@ -36,8 +38,14 @@ struct PixelBlocking {
   int nb;      // pixels per block (multiple of 32)
   int blocks;
 };
-PixelBlocking pixel_blocking(int npix) {
-  const int blocks = std::max(1, (npix + kPixBlock - 1) / kPixBlock);
+PixelBlocking pixel_blocking(int npix, int threads) {
+  int blocks = std::max(1, (npix + kPixBlock - 1) / kPixBlock);
+  // A small image (the deep DarkNet stages and the fusion convs: 15x20 = 300 pixels at 480x640,
+  // with the largest weights, up to 115 MB) is cut into one block per thread, at most as many
+  // as blocks of 128 would give: the weights stream from memory once per block, so one thread
+  // reads them once, not 3 times (measured 1.1-1.6x on those convs), and several threads still
+  // split pixels before channels, so no two chunks repeat the same im2col work more than before.
+  if (npix <= kMaxSingleBlock) blocks = std::min(blocks, std::max(threads, 1));
   const int nb = round_up((npix + blocks - 1) / blocks, 32);
   return {nb, (npix + nb - 1) / nb};
 }
@@ -68,7 +76,7 @@ inline void copy_panel_row(float* dst, const float* src) { std::memcpy(dst, src,
 struct Segment {
   int lane0, len, oy, ox0;
 };
-constexpr int kMaxPanels = kPixBlock / kPanel + 2;
+constexpr int kMaxPanels = std::max(kPixBlock, kMaxSingleBlock) / kPanel + 2;
 
 // col[kk0 + r][p0 + 16q + l] -> dst[(q * kc + r) * 16 + l], zero-padded (borders and lanes past
 // `count`). Rows of the same (ci, ky, kx) are done for all panels of the block at once, so the
@@ -204,6 +212,15 @@ void conv_chunk(const ConvJob& j, int chunk, int thread) {
         g.ncols = std::min(np * kPanel, count - pp * tile_cols);
         g.b = col + static_cast<size_t>(pp) * t.np_max * g.b_panel;
         for (int ct = cb0; ct < cb1; ++ct) {
+          // The first pixel tile meets each weight tile's K block (12 x kc floats, contiguous)
+          // cold, from L3 or DRAM; later ones find it in L2. Pull the next tile's block into L2
+          // while this one computes, so that pass does not wait on memory once per tile.
+          if (pp == 0 && ct + 1 < cb1) {
+            const char* nw = reinterpret_cast<const char*>(
+                j.w + (static_cast<size_t>(ct + 1) * j.kdim + kk0) * kConvRowTile);
+            const size_t bytes = static_cast<size_t>(kc) * kConvRowTile * sizeof(float);
+            for (size_t off = 0; off < bytes; off += 64) __builtin_prefetch(nw + off, 0, 2);
+          }
           for (int sub = 0; sub < kConvRowTile; sub += t.mr_max) {
             const int co0 = ct * kConvRowTile + sub;
             if (co0 >= j.s.cout) break;
@@ -240,7 +257,7 @@ void pack_conv_weight(const Conv2dShape& s, const float* w, float* packed) {
 
 size_t conv2d_scratch_floats(const Conv2dShape& s, int threads) {
   const int kdim = s.cin * s.k * s.k;
-  const PixelBlocking pb = pixel_blocking(s.out_h() * s.out_w());
+  const PixelBlocking pb = pixel_blocking(s.out_h() * s.out_w(), threads);
   return static_cast<size_t>(std::max(threads, 1)) * pb.nb * std::min(kConvKc, std::max(kdim, 1));
 }
 
@@ -253,7 +270,7 @@ void conv2d_packed(const Conv2dShape& s, const float* x, const float* packed_w, 
   const int kdim = s.cin * s.k * s.k;
   const int threads = pool ? pool->threads() : 1;
   ConvJob j{&t, s, oh, ow, npix, kdim, x, packed_w, bias, residual, act, slope, y, scratch, 0,
-            std::min(kConvKc, std::max(kdim, 1)), pixel_blocking(npix),
+            std::min(kConvKc, std::max(kdim, 1)), pixel_blocking(npix, threads),
             (s.cout + kConvRowTile - 1) / kConvRowTile, 1};
   j.per_thread = static_cast<size_t>(j.pb.nb) * j.kc;
   if (threads > 1 && int64_t(npix) * s.cout * kdim >= (int64_t(1) << 15)) {

@@ -95,7 +95,7 @@ void check(const Case& c, k::ThreadPool* pool) {
 }
 
 // Odd sizes, both strides, 1x1 and 3x3, channel counts around the 12-row tile and pixel counts
-// around the 16/32-pixel tiles and the 256-pixel block, K across the 512 block.
+// around the 16/32-pixel tiles and the pixel blocks (one up to 384, else 128), K across blocks.
 const Case kCases[] = {
     {{3, 13, 17, 5, 3, 1}, k::Act::LeakyReLU, true, false},
     {{3, 13, 17, 13, 3, 2}, k::Act::LeakyReLU, true, false},
@@ -106,6 +106,11 @@ const Case kCases[] = {
     {{5, 1, 1, 3, 3, 1}, k::Act::Sigmoid, true, true},
     {{4, 2, 40, 16, 3, 1}, k::Act::None, true, false},         // panels spanning rows
     {{10, 30, 31, 37, 3, 1}, k::Act::LeakyReLU, true, true},   // several pixel blocks
+    // One pixel block of up to 384 pixels (the deep stages' 15x20), 1 and several K blocks:
+    {{30, 15, 20, 26, 3, 1}, k::Act::LeakyReLU, true, true},   // 300 px, K = 270
+    {{12, 30, 40, 14, 3, 2}, k::Act::LeakyReLU, true, false},  // 15x20 out, strided
+    {{9, 16, 24, 13, 3, 1}, k::Act::ReLU, true, true},         // 384 px: the largest single block
+    {{9, 17, 23, 13, 3, 1}, k::Act::ReLU, true, false},        // 391 px: blocks of 128 again
     {{64, 6, 5, 8, 1, 1}, k::Act::LeakyReLU, false, false},
 };
 
