@@ -16,6 +16,12 @@
 #include <algorithm>
 #include <cstring>
 
+#if defined(__SSE2__)
+#include <immintrin.h>
+#elif defined(__ARM_NEON)
+#include <arm_neon.h>
+#endif
+
 #include "gemm_ukernel.h"
 #include "osmi/kernels/conv.h"
 #include "osmi/kernels/thread_pool.h"
@@ -71,6 +77,25 @@ struct ConvJob {
 // 16 floats, a compile-time size the compiler turns into a few vector moves (a variable-size
 // memcpy is a library call that costs about as much as the copy itself at this size).
 inline void copy_panel_row(float* dst, const float* src) { std::memcpy(dst, src, sizeof(float) * kPanel); }
+
+// dst[l] = src[2 l] for the first lanes, 4 at a time, while the 8 floats each group reads lie
+// in the row (`avail` floats from src); returns how many lanes it wrote. GCC leaves the plain
+// strided loop scalar (one load and one store per float), which made the im2col of the first
+// stride-2 conv (32 channels, 480x640) 40% of that layer's time.
+inline int gather_even(const float* src, int len, int avail, float* dst) {
+  int l = 0;
+#if defined(__SSE2__)
+  for (; l + 4 <= len && 2 * l + 8 <= avail; l += 4) {
+    const __m128 a = _mm_loadu_ps(src + 2 * l), b = _mm_loadu_ps(src + 2 * l + 4);
+    _mm_storeu_ps(dst + l, _mm_shuffle_ps(a, b, _MM_SHUFFLE(2, 0, 2, 0)));
+  }
+#elif defined(__ARM_NEON)
+  for (; l + 4 <= len && 2 * l + 8 <= avail; l += 4) vst1q_f32(dst + l, vld2q_f32(src + 2 * l).val[0]);
+#else
+  (void)src, (void)len, (void)avail, (void)dst;
+#endif
+  return l;
+}
 
 // A run of panel lanes that lies in one output row.
 struct Segment {
@@ -158,11 +183,11 @@ void im2col_panels(const ConvJob& j, int p0, int count, int kk0, int kc, float* 
           std::memcpy(o + lo, row + ix0 + lo, sizeof(float) * (hi - lo));
           std::fill(o + hi, o + sg.len, 0.0f);
         } else if (ix0 >= 0 && ix0 + (sg.len - 1) * s.stride < s.w) {
-          // Interior run of a strided conv: no bounds test, so the compiler can vectorise the
-          // even-lane gather with shuffles.
+          // Interior run of a strided conv: no bounds test.
           const float* rs = row + ix0;
           const int st = s.stride;
-          for (int l = 0; l < sg.len; ++l) o[l] = rs[l * st];
+          int l = st == 2 ? gather_even(rs, sg.len, s.w - ix0, o) : 0;
+          for (; l < sg.len; ++l) o[l] = rs[l * st];
         } else {
           for (int l = 0; l < sg.len; ++l) {
             const int ix = ix0 + l * s.stride;
