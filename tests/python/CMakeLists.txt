@@ -38,3 +38,10 @@ foreach(variant vci ova seg)
   set_tests_properties(python.pair_tiny_no_${variant} PROPERTIES FIXTURES_SETUP osmi_ablation_pairs
                        TIMEOUT 120 ENVIRONMENT "OMP_NUM_THREADS=1;PYTHONDONTWRITEBYTECODE=1")
 endforeach()
+
+# The reproducibility test trains with two processes (one per core of the 2-core CI machine):
+# ctest -j2 must not start another test beside it, and under a loaded host it may take 3x its
+# ~13 s, so it gets both cores and a longer timeout than the other Python tests.
+if(TEST python.test_train_repro)
+  set_tests_properties(python.test_train_repro PROPERTIES PROCESSORS 2 TIMEOUT 300)
+endif()
