@@ -133,7 +133,8 @@ class OpChecker {
     const uint64_t have = m_.tensors()->Get(op_.scratch())->size();
     if (have < bytes) {
       return fail("scratch " + name(op_.scratch()) + " has " + std::to_string(have) +
-                  " bytes, the kernel needs " + std::to_string(bytes));
+                  " bytes, the kernel needs " + std::to_string(bytes) +
+                  " (a file from another osmi version: convert it again)");
     }
     return Status::Ok();
   }

@@ -263,7 +263,7 @@ TEST(Loader, ScratchTooSmallOrMissing) {
   g.tensors[s].shape = {floats - 1};
   expect_rejected(g, "op 5 'enc' (TransformerEncoderLayer): scratch 'enc.scratch' has " +
                          std::to_string(4 * (floats - 1)) + " bytes, the kernel needs " +
-                         std::to_string(4 * floats));
+                         std::to_string(4 * floats) + " (a file from another osmi version: convert it again)");
   g = chain_builder();
   g.ops[5].scratch = -1;
   expect_rejected(g, "op 5 'enc' (TransformerEncoderLayer): needs a scratch tensor of " +
