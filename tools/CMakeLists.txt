@@ -27,10 +27,12 @@ if(OpenCV_FOUND)
   target_link_libraries(osmi PRIVATE osmi_image)
 endif()
 
-# The commit the binary was built from, for `osmi bench` reports.
-execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} rev-parse --short=12 HEAD
-                OUTPUT_VARIABLE OSMI_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT OSMI_GIT_COMMIT)
-  set(OSMI_GIT_COMMIT "unknown")
-endif()
-set_source_files_properties(cli/cmd_bench.cpp PROPERTIES COMPILE_DEFINITIONS OSMI_BUILD_COMMIT="${OSMI_GIT_COMMIT}")
+# The commit the binary was built from, for `osmi bench` reports: re-read at every build (a
+# configure-time value goes stale with each new commit), see write_build_commit.cmake.
+set(osmi_commit_header ${CMAKE_CURRENT_BINARY_DIR}/generated/osmi_build_commit.h)
+add_custom_target(osmi_build_commit
+                  COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR} -DOUT=${osmi_commit_header}
+                          -P ${CMAKE_CURRENT_SOURCE_DIR}/write_build_commit.cmake
+                  BYPRODUCTS ${osmi_commit_header} VERBATIM)
+add_dependencies(osmi osmi_build_commit)
+target_include_directories(osmi PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)

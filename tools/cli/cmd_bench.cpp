@@ -25,9 +25,7 @@
 #include "osmi/session.h"
 #include "stats/percentile.h"
 
-#ifndef OSMI_BUILD_COMMIT
-#define OSMI_BUILD_COMMIT "unknown"
-#endif
+#include "osmi_build_commit.h"  // generated at build time: OSMI_BUILD_COMMIT
 
 namespace osmi::cli {
 namespace {
