@@ -49,7 +49,7 @@ PixelBlocking pixel_blocking(int npix, int threads) {
   // A small image (the deep DarkNet stages and the fusion convs: 15x20 = 300 pixels at 480x640,
   // with the largest weights, up to 115 MB) is cut into one block per thread, at most as many
   // as blocks of 128 would give: the weights stream from memory once per block, so one thread
-  // reads them once, not 3 times (measured 1.1-1.6x on those convs), and several threads still
+  // reads them once, not 3 times (1.07-1.2x on those convs at 1 thread), and several threads still
   // split pixels before channels, so no two chunks repeat the same im2col work more than before.
   if (npix <= kMaxSingleBlock) blocks = std::min(blocks, std::max(threads, 1));
   const int nb = round_up((npix + blocks - 1) / blocks, 32);
