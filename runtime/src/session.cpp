@@ -76,6 +76,7 @@ struct Session::Impl {
   unsigned char* arena = nullptr;
   size_t arena_size = 0;
   size_t arena_alignment = 0;
+  size_t owned_alignment = 0;  // what an arena this session allocated was aligned to
   bool owns_arena = false;
   bool locked_arena = false;
   SessionOptions options;
@@ -91,7 +92,7 @@ struct Session::Impl {
     backend.reset();
     pool.reset();
     if (locked_arena) ::munlock(arena, arena_size);
-    if (owns_arena) ::operator delete(arena, std::align_val_t(arena_alignment));
+    if (owns_arena) ::operator delete(arena, std::align_val_t(owned_alignment));
   }
   // Tensor index of `name` if it is an arena tensor of `kind`, else -1.
   int find(std::string_view name, fb::TensorKind kind) const {
@@ -154,14 +155,25 @@ Status Session::create(const Model& model, const SessionOptions& options,
     impl.arena = static_cast<unsigned char*>(options.arena);
     impl.arena_size = options.arena_size;
   } else {
+    // An arena of 2 MiB or more is 2 MiB-aligned and advised for transparent huge pages (THP
+    // in "madvise" mode, Debian's default, backs only advised regions). The kernels walk
+    // activations with row strides of KiBs to hundreds of KiBs (a convolution's output rows
+    // are oh*ow floats apart), so with 4 KiB pages each micro-kernel call met a new page per
+    // row: 1-7% on the DarkNet convs, side by side. Advice only: without THP nothing changes.
+    constexpr size_t kHugePage = size_t(2) << 20;
+    impl.owned_alignment =
+        need >= kHugePage ? std::max(impl.arena_alignment, kHugePage) : impl.arena_alignment;
     impl.arena = static_cast<unsigned char*>(
-        ::operator new(need, std::align_val_t(impl.arena_alignment), std::nothrow));
+        ::operator new(need, std::align_val_t(impl.owned_alignment), std::nothrow));
     if (!impl.arena) {
       return Status(StatusCode::kResourceExhausted,
                     "cannot allocate the " + std::to_string(need) + "-byte arena");
     }
     impl.owns_arena = true;
     impl.arena_size = need;
+#if defined(MADV_HUGEPAGE)
+    if (need >= kHugePage) (void)::madvise(impl.arena, need, MADV_HUGEPAGE);
+#endif
   }
   // Defined contents: unset inputs read as zeros and the over-read pad is never garbage. This
   // also touches (pre-faults) every arena page.
