@@ -10,7 +10,7 @@
 //   w_from_dram  W slices walk the whole 16 MiB weight matrix (each used by 25 row tiles), C
 //                contiguous: the weight stream without the driver's L2 prefetch
 //   model        x from L2, strided C and the weight walk together (what the driver meets)
-// Counters: GFLOPS and pct_peak against the FMA peak of the ISA, measured in this binary.
+// Counters: GFLOPS and peak_GFLOPS, the FMA peak of the ISA measured in this binary.
 // Single thread, thread CPU time (UseRealTime off): the ratios are what matter, not the times.
 #include <benchmark/benchmark.h>
 

@@ -161,8 +161,8 @@ Status Session::create(const Model& model, const SessionOptions& options,
     // are oh*ow floats apart), so with 4 KiB pages each micro-kernel call met a new page per
     // row: 1-7% on the DarkNet convs, side by side. Advice only: without THP nothing changes.
     constexpr size_t kHugePage = size_t(2) << 20;
-    impl.owned_alignment =
-        need >= kHugePage ? std::max(impl.arena_alignment, kHugePage) : impl.arena_alignment;
+    const bool huge = need >= kHugePage;
+    impl.owned_alignment = huge ? std::max(impl.arena_alignment, kHugePage) : impl.arena_alignment;
     impl.arena = static_cast<unsigned char*>(
         ::operator new(need, std::align_val_t(impl.owned_alignment), std::nothrow));
     if (!impl.arena) {
@@ -172,7 +172,7 @@ Status Session::create(const Model& model, const SessionOptions& options,
     impl.owns_arena = true;
     impl.arena_size = need;
 #if defined(MADV_HUGEPAGE)
-    if (need >= kHugePage) (void)::madvise(impl.arena, need, MADV_HUGEPAGE);
+    if (huge) (void)::madvise(impl.arena, need, MADV_HUGEPAGE);
 #endif
   }
   // Defined contents: unset inputs read as zeros and the over-read pad is never garbage. This

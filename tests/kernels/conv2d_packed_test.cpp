@@ -95,7 +95,8 @@ void check(const Case& c, k::ThreadPool* pool) {
 }
 
 // Odd sizes, both strides, 1x1 and 3x3, channel counts around the 12-row tile and pixel counts
-// around the 16/32-pixel tiles and the pixel blocks (one up to 384, else 128), K across blocks.
+// around the 16/32-pixel tiles and the pixel blocks (one per thread up to 384 pixels, else 128),
+// K across blocks.
 const Case kCases[] = {
     {{3, 13, 17, 5, 3, 1}, k::Act::LeakyReLU, true, false},
     {{3, 13, 17, 13, 3, 2}, k::Act::LeakyReLU, true, false},

@@ -131,8 +131,8 @@ TEST(GemmPacked, EveryIsaMatchesReferenceOnEdgeShapes) {
       {37, 100, 1, k::Act::ReLU, true, true},     {6, 64, 257, k::Act::None, false, false},
       {4, 9, 0, k::Act::LeakyReLU, true, true},   {1, 300, 700, k::Act::Sigmoid, true, false},
       {29, 31, 31, k::Act::ReLU, false, false},   {7, 1100, 40, k::Act::LeakyReLU, true, true},
-      // With scratch, K super-blocks of several K blocks run on a contiguous C buffer: two
-      // super-blocks (partial sums go through y between them), and 400 rows = two row groups.
+      // With scratch, K super-blocks of several K blocks: 300 rows x K 1100 is two super-blocks
+      // and 400 rows x K 1300 three, so partial sums go through y between super-blocks.
       {300, 50, 1100, k::Act::LeakyReLU, true, true}, {400, 40, 1300, k::Act::ReLU, true, true},
   };
   for (k::Isa isa : runnable_isas()) {
