@@ -14,8 +14,23 @@
 // safe when every K_ij is a normal double: for min M~ >= -600 each sum has a term >= e^-600
 // (the row attaining s), so nothing underflows and every term keeps its relative precision (it
 // is in fact more accurate than exp(M~ + f - zmax), whose argument is rounded at magnitude
-// |M~| ~ 141). Otherwise (large C/reg) and in float32 (e^-141 is below FLT_MIN: the reason spec
+// |M~| ~ 141). With negative costs (M~ > 0) the bound is on the range: for max M~ - min M~
+// <= 600 the sum's largest term is >= e^(min M~) while a term whose exp(h_k - s) flushes to 0
+// (< e^-708) is < e^(max M~ - 708), i.e. < e^-108 of it; and every K_ij is finite.
+// Otherwise (large |C|/reg) and in float32 (e^-141 is below FLT_MIN: the reason spec
 // §11 forbids the plain kernel in float32) the per-element log-domain form runs.
+//
+// Scaling form (float64, single problem, tried first when K is usable). With u = exp(f) and
+// v = exp(g) the two updates read v_j = b_j / sum_i K_ij u_i and u_i = a_i / sum_j K_ij v_j:
+// Sinkhorn-Knopp, which spec §11 notes is iterate-for-iterate the same algorithm (POT's default
+// method). A half-iteration is one matrix-vector product and one division, with no max, exp or
+// log on its dependency chain, and at 10x10 that chain is what bounds the time. It is exact up
+// to rounding while every sum and every scaling lies in [2^-960, 2^960]: no term can then
+// overflow (all are >= 0 and <= their sum), and an underflowing product's absolute error
+// (<= 2^-1075) is below 2^-115 of its sum. A running min/max over the real lanes checks that
+// bound at every update, off the dependency chain. If it ever fails (potentials spanning more
+// than ~1300 nats, a zero weight, ...), the problem is rerun from the start in the Gibbs or
+// per-element log form, so the result is always the log-domain algorithm's.
 #pragma once
 #include <algorithm>
 #include <cmath>
@@ -101,6 +116,95 @@ inline void kernel_update(int count, int lanes, const typename T::S* kmat, int l
   }
 }
 
+// out[c] = w[c] / sum_k kmat[k][c] h[k], for lanes c < lanes (multiple of N). lo/hi: running
+// min/max of the sums and quotients over the real lanes c < n (a NaN is never taken into them,
+// but the 0 or inf that precedes any NaN here is).
+template <typename T>
+inline void scale_update(int count, int lanes, int n, const typename T::S* kmat, int ld,
+                         const typename T::S* h, const typename T::S* w, typename T::S* out,
+                         typename T::V& lo, typename T::V& hi) {
+  using S = typename T::S;
+  using V = typename T::V;
+  alignas(64) static constexpr S kIota[16] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
+  static_assert(T::N <= 16);
+  const V one = T::set1(S(1));
+  for (int c = 0; c < lanes; c += T::N) {
+    V a0 = T::zero(), a1 = T::zero();  // two chains, as in kernel_update
+    int k = 0;
+    for (; k + 1 < count; k += 2) {
+      a0 = T::fma(T::load(kmat + static_cast<size_t>(k) * ld + c), T::set1(h[k]), a0);
+      a1 = T::fma(T::load(kmat + static_cast<size_t>(k + 1) * ld + c), T::set1(h[k + 1]), a1);
+    }
+    if (k < count) a0 = T::fma(T::load(kmat + static_cast<size_t>(k) * ld + c), T::set1(h[k]), a0);
+    const V sum = T::add(a0, a1);
+    const V q = T::div(T::load(w + c), sum);
+    T::store(out + c, q);
+    const auto real = T::lt(T::add(T::load(kIota), T::set1(S(c))), T::set1(S(n)));
+    const V rs = T::select(real, sum, one), rq = T::select(real, q, one);
+    lo = T::min(T::min(rs, rq), lo);  // min(x, lo) keeps lo when x is NaN
+    hi = T::max(T::max(rs, rq), hi);
+  }
+}
+
+// ||col - b||_2 with col_j = v_j sum_i K_ij u_i (the scaling form's plan marginal).
+template <typename T>
+inline double scaled_marginal(int n1, int n2, int lanes, const typename T::S* km, int ld,
+                              const typename T::S* u, const typename T::S* v,
+                              const typename T::S* b, typename T::S* col) {
+  using S = typename T::S;
+  for (int c = 0; c < lanes; c += T::N) {
+    typename T::V acc = T::zero();
+    for (int i = 0; i < n1; ++i)
+      acc = T::fma(T::load(km + static_cast<size_t>(i) * ld + c), T::set1(u[i]), acc);
+    T::store(col + c, T::mul(acc, T::load(v + c)));
+  }
+  S sq = 0;
+  for (int j = 0; j < n2; ++j) sq += (col[j] - b[j]) * (col[j] - b[j]);
+  return std::sqrt(static_cast<double>(sq));
+}
+
+// The scaling form's loop (see the header comment), on K [n1][p2] and K^T [n2][p1]. u [p1] and
+// v [p2] return the scalings; apad [p1], bpad [p2] are a, b with padding lanes 1. Returns false,
+// with *result unspecified, when the range bound failed.
+template <typename T>
+bool knopp_single(int n1, int n2, const typename T::S* km, int p2, const typename T::S* kt, int p1,
+                  const typename T::S* apad, const typename T::S* bpad, int max_iter,
+                  typename T::S tol, typename T::S* u, typename T::S* v, typename T::S* col,
+                  SinkhornResult* result) {
+  using S = typename T::S;
+  using V = typename T::V;
+  const int l1 = round_up(n1, T::N), l2 = round_up(n2, T::N);
+  const S kLo = std::ldexp(S(1), -960), kHi = std::ldexp(S(1), 960);
+  std::fill(u, u + p1, S(1));  // f = 0
+  std::fill(v, v + p2, S(1));  // g = 0 (read only by the max_iter = 0 marginal)
+  V lo = T::set1(S(1)), hi = T::set1(S(1));
+  auto in_range = [&] {
+    alignas(64) S l[16], h[16];
+    T::store(l, lo);
+    T::store(h, hi);
+    bool ok = true;
+    for (int q = 0; q < T::N; ++q) ok = ok && l[q] >= kLo && h[q] <= kHi;
+    return ok;
+  };
+  bool checked = false;
+  for (int it = 0; it < max_iter; ++it) {
+    scale_update<T>(n1, l2, n2, km, p2, u, bpad, v, lo, hi);  // v_j = b_j / sum_i K_ij u_i
+    scale_update<T>(n2, l1, n1, kt, p1, v, apad, u, lo, hi);  // u_i = a_i / sum_j K_ij v_j
+    if (it % 10 == 0) {
+      if (!in_range()) return false;
+      result->marginal_error = scaled_marginal<T>(n1, n2, l2, km, p2, u, v, bpad, col);
+      checked = true;
+      if (result->marginal_error < tol) {
+        result->iterations = it + 1;
+        break;
+      }
+    }
+  }
+  if (!in_range()) return false;
+  if (!checked) result->marginal_error = scaled_marginal<T>(n1, n2, l2, km, p2, u, v, bpad, col);
+  return true;
+}
+
 // ||col - b||_2, col_j = sum_i exp(M~_ij + f_i + g_j) (in the reference's order).
 template <typename T>
 inline double single_marginal(int n1, int n2, int lanes, const typename T::S* m, int ld,
@@ -147,19 +251,39 @@ SinkhornResult sinkhorn_single(int n1, int n2, const typename T::S* a, const typ
       m[static_cast<size_t>(i) * p2 + j] = v;
       mt[static_cast<size_t>(j) * p1 + i] = v;
     }
-  for (int i = 0; i < n1; ++i) loga[i] = std::log(a[i]);
-  for (int j = 0; j < n2; ++j) logb[j] = std::log(b[j]);
-  S mmin = 0;
+  S mmin = 0, mmax = 0;
   for (int i = 0; i < n1; ++i)
-    for (int j = 0; j < n2; ++j) mmin = std::min(mmin, m[static_cast<size_t>(i) * p2 + j]);
-  const bool gibbs = sizeof(S) == 8 && mmin >= S(-600);  // see the header comment
+    for (int j = 0; j < n2; ++j) {
+      mmin = std::min(mmin, m[static_cast<size_t>(i) * p2 + j]);
+      mmax = std::max(mmax, m[static_cast<size_t>(i) * p2 + j]);
+    }
+  // The kernel's range bound (header comment; mmin <= 0 <= mmax); NaN costs fail it too.
+  const bool gibbs = sizeof(S) == 8 && mmax - mmin <= S(600);
   if (gibbs) {
     for (int i = 0; i < n1; ++i)
       for (int c = 0; c < l2; c += T::N)
         T::store(km + static_cast<size_t>(i) * p2 + c, vexp<T>(T::load(m + static_cast<size_t>(i) * p2 + c)));
     for (int i = 0; i < n1; ++i)
       for (int j = 0; j < n2; ++j) kt[static_cast<size_t>(j) * p1 + i] = km[static_cast<size_t>(i) * p2 + j];
+    // Scaling form first: u, v in f, g; a, b (padding 1) in loga, logb.
+    SinkhornResult knopp{0.0, max_iter, kNaN};
+    std::fill(loga, loga + p1, S(1));
+    std::fill(logb, logb + p2, S(1));
+    std::copy(a, a + n1, loga);
+    std::copy(b, b + n2, logb);
+    if (knopp_single<T>(n1, n2, km, p2, kt, p1, loga, logb, max_iter, tol, f, g, col, &knopp)) {
+      S total = 0;
+      for (int i = 0; i < n1; ++i)
+        for (int j = 0; j < n2; ++j)
+          total += cost[static_cast<size_t>(i) * n2 + j] *
+                   (f[i] * km[static_cast<size_t>(i) * p2 + j] * g[j]);
+      knopp.cost = total;
+      return knopp;
+    }
+    std::fill(f, vv + p2, S(0));  // out of range: the log-domain form from the start
   }
+  for (int i = 0; i < n1; ++i) loga[i] = std::log(a[i]);
+  for (int j = 0; j < n2; ++j) logb[j] = std::log(b[j]);
 
   SinkhornResult result{0.0, max_iter, kNaN};
   bool checked = false;
@@ -232,14 +356,110 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
         logb[j * W + l] = std::log(b[p * n2 + j]);
       }
     }
-    std::fill(f, f + n1 * W, 0.0);
-    std::fill(g, g + n2 * W, 0.0);
-    double mmin = 0.0;
-    for (size_t e = 0; e < nn * W; ++e) mmin = std::min(mmin, m[e]);
-    const bool gibbs = mmin >= -600.0;  // every lane's kernel is normal: see the header comment
+    double mmin = 0.0, mmax = 0.0;
+    for (size_t e = 0; e < nn * W; ++e) mmin = std::min(mmin, m[e]), mmax = std::max(mmax, m[e]);
+    // Every lane's kernel meets the range bound (header comment); NaN costs fail it too.
+    const bool gibbs = mmax - mmin <= 600.0;
     if (gibbs)
       for (size_t e = 0; e < nn; ++e) T::store(km + e * W, vexp<T>(T::load(m + e * W)));
     auto kmat = [&](int i, int j) { return T::load(km + (static_cast<size_t>(i) * n2 + j) * W); };
+
+    // Scaling form first (header comment), per lane: u in f, v in g, a in u, b in bl; the
+    // frozen scalings in ff, gf. False when any lane's range bound fails: the group then reruns
+    // in the log form below, from f = g = 0.
+    auto knopp_group = [&]() -> bool {
+      for (int l = 0; l < W; ++l) {
+        const size_t p = static_cast<size_t>(p0 + std::min(l, lanes - 1));
+        for (int i = 0; i < n1; ++i) u[i * W + l] = a[p * n1 + i];
+      }
+      std::fill(f, f + n1 * W, 1.0);
+      std::fill(g, g + n2 * W, 1.0);
+      const double kLo = std::ldexp(1.0, -960), kHi = std::ldexp(1.0, 960);
+      V lo = T::set1(1.0), hi = T::set1(1.0);
+      auto track = [&](V sum, V q) {
+        lo = T::min(T::min(sum, q), lo);  // min(x, lo) keeps lo when x is NaN
+        hi = T::max(T::max(sum, q), hi);
+      };
+      auto in_range = [&] {
+        alignas(64) double l[kSinkLanes], h[kSinkLanes];
+        T::store(l, lo);
+        T::store(h, hi);
+        bool ok = true;
+        for (int q = 0; q < W; ++q) ok = ok && l[q] >= kLo && h[q] <= kHi;
+        return ok;
+      };
+      bool kdone[kSinkLanes] = {};
+      int kiters[kSinkLanes];
+      double kerr[kSinkLanes];
+      for (int l = 0; l < W; ++l) kiters[l] = max_iter, kerr[l] = kNaN;
+      int left = lanes;
+      auto marginal_sq = [&](double* out) {  // col_j = v_j sum_i K_ij u_i
+        V sq = T::zero();
+        for (int j = 0; j < n2; ++j) {
+          V acc = T::zero();
+          for (int i = 0; i < n1; ++i) acc = T::fma(kmat(i, j), T::load(f + i * W), acc);
+          const V d = T::sub(T::mul(acc, T::load(g + j * W)), T::load(bl + j * W));
+          sq = T::fma(d, d, sq);
+        }
+        T::store(out, sq);
+      };
+      for (int it = 0; it < max_iter && left > 0; ++it) {
+        for (int j = 0; j < n2; ++j) {
+          V acc = T::zero();
+          for (int i = 0; i < n1; ++i) acc = T::fma(kmat(i, j), T::load(f + i * W), acc);
+          const V q = T::div(T::load(bl + j * W), acc);
+          T::store(g + j * W, q);
+          track(acc, q);
+        }
+        for (int i = 0; i < n1; ++i) {
+          V acc = T::zero();
+          for (int j = 0; j < n2; ++j) acc = T::fma(kmat(i, j), T::load(g + j * W), acc);
+          const V q = T::div(T::load(u + i * W), acc);
+          T::store(f + i * W, q);
+          track(acc, q);
+        }
+        if (it % 10 == 0) {
+          if (!in_range()) return false;
+          double sq[kSinkLanes];
+          marginal_sq(sq);
+          for (int l = 0; l < lanes; ++l) {
+            if (kdone[l]) continue;
+            kerr[l] = std::sqrt(sq[l]);
+            if (kerr[l] < tol) {
+              kdone[l] = true;
+              kiters[l] = it + 1;
+              --left;
+              for (int i = 0; i < n1; ++i) ff[i * W + l] = f[i * W + l];
+              for (int j = 0; j < n2; ++j) gf[j * W + l] = g[j * W + l];
+            }
+          }
+        }
+      }
+      if (!in_range()) return false;
+      if (max_iter == 0) {
+        double sq[kSinkLanes];
+        marginal_sq(sq);
+        for (int l = 0; l < lanes; ++l) kerr[l] = std::sqrt(sq[l]);
+      }
+      for (int l = 0; l < lanes; ++l) {
+        if (!kdone[l]) {
+          for (int i = 0; i < n1; ++i) ff[i * W + l] = f[i * W + l];
+          for (int j = 0; j < n2; ++j) gf[j * W + l] = g[j * W + l];
+        }
+        const size_t p = static_cast<size_t>(p0 + l);
+        double total = 0.0;
+        for (int i = 0; i < n1; ++i)
+          for (int j = 0; j < n2; ++j) {
+            const double kij = km[(static_cast<size_t>(i) * n2 + j) * W + l];
+            total += cost[p * nn + static_cast<size_t>(i) * n2 + j] * (ff[i * W + l] * kij * gf[j * W + l]);
+          }
+        results[p] = {total, kiters[l], kerr[l]};
+      }
+      return true;
+    };
+    if (gibbs && knopp_group()) continue;
+    std::fill(f, f + n1 * W, 0.0);
+    std::fill(g, g + n2 * W, 0.0);
     // Per-lane shift (max over the potentials, non-finite -> 0) and w_k = exp(h_k - shift).
     auto shifted_exp = [&](int count, const double* h, double* w) {
       V sh = T::set1(-INFINITY);

@@ -2,7 +2,9 @@
 // Tolerances: float64 |dL| <= 1e-12 * L (the only differences are vmath's <= 2.5 ulp exp/log and
 // lane-order sums, and the fixed-point iteration does not amplify them: measured ~1e-14), the
 // same iteration count, and the marginal error to 1e-6 relative (it is a difference of O(1)
-// sums, so its own relative error is larger). float32: |dL| <= 1e-4 (spec §11).
+// sums, so its own relative error is larger) plus 1e-13 absolute (see expect_match). The 10x10
+// problems at reg >= 0.01 run the scaling (Sinkhorn-Knopp) form, so these tests also show it
+// equals the log-domain reference to rounding. float32: |dL| <= 1e-4 (spec §11).
 #include <gtest/gtest.h>
 
 #include "isa_param.h"
@@ -57,7 +59,10 @@ k::SinkhornResult simd(const Problem& p, double reg, int max_iter = 1000, double
 void expect_match(const k::SinkhornResult& r, const k::SinkhornResult& s) {
   EXPECT_NEAR(s.cost, r.cost, 1e-12 * std::fabs(r.cost) + 1e-300);
   EXPECT_EQ(s.iterations, r.iterations);
-  EXPECT_NEAR(s.marginal_error, r.marginal_error, 1e-6 * r.marginal_error + 1e-15);
+  // The absolute term is the reference's own rounding floor: it rounds each exp argument
+  // M~ + f + g at magnitude |M~| <= 600, i.e. up to 600 * 2^-53 ~ 7e-14 relative per plan entry,
+  // so an exact marginal error of 0 can come out as ~1e-14 there (1xn and nx1 problems).
+  EXPECT_NEAR(s.marginal_error, r.marginal_error, 1e-6 * r.marginal_error + 1e-13);
 }
 
 
@@ -103,6 +108,46 @@ TEST_P(SinkhornSimd, F64EdgeCases) {
   std::vector<double> s2(k::sinkhorn_points_scratch_doubles_simd(3, 2));
   expect_match(k::sinkhorn_points_ref(3, src.data(), 2, dst.data(), 0.01, 1000, 1e-9, s1.data()),
                k::sinkhorn_points(3, src.data(), 2, dst.data(), 0.01, 1000, 1e-9, s2.data()));
+}
+
+// A cost pattern of -3, 0 and 3 (M~ spans 600 at reg 0.01, so K is usable and the scaling form
+// is tried) with weights 1..6 and 6..1: the plain scalings overflow (a plain Knopp loop returns
+// NaN here; POT's sinkhorn_log gives -2.00002), and the range guard must hand the problem to
+// the log-domain form, single and batched.
+TEST_P(SinkhornSimd, F64ScalingFormFallsBackWhenScalingsLeaveTheRange) {
+  const double pattern[36] = {-3, 0, 0,  -3, 0,  3,  3,  0,  3,  3, 3, -3, -3, -3, -3, 3,  3,  -3,
+                              0,  3, 0,  0,  3,  3,  -3, -3, 3,  0, -3, 3, 3,  -3, 3,  0, 0, -3};
+  Problem p{6, 6, {}, {}, {}};
+  for (int i = 0; i < 6; ++i) p.a.push_back((i + 1) / 21.0), p.b.push_back((6 - i) / 21.0);
+  for (double c : pattern) p.cost.push_back(std::min(c, 2.999));
+  const auto r = ref(p, 0.01);
+  ASSERT_TRUE(std::isfinite(r.cost));
+  EXPECT_NEAR(r.cost, -2.00002, 1e-5);
+  expect_match(r, simd(p, 0.01));
+  // Rows of cost -5.9 and +5.9: M~ spans 1180, beyond the Gibbs form's range bound, so the
+  // per-element form must run (a bound on min M~ alone let the Gibbs form drop e^-20 terms).
+  Problem w = random_problem(6, 6, 77);
+  for (int j = 0; j < 6; ++j) w.cost[j] = -5.9, w.cost[6 + j] = 5.9;
+  expect_match(ref(w, 0.01), simd(w, 0.01));
+  // A zero weight (log a = -inf in the reference) also leaves the range.
+  Problem z = random_problem(5, 7, 78);
+  z.a = {0.0, 0.25, 0.25, 0.25, 0.25};
+  expect_match(ref(z, 0.01), simd(z, 0.01));
+  // Batched: the overflowing problem shares a group with ordinary ones.
+  std::vector<Problem> ps = {random_problem(6, 6, 79), p, random_problem(6, 6, 80)};
+  std::vector<double> a, b, c;
+  for (const auto& q : ps) {
+    a.insert(a.end(), q.a.begin(), q.a.end());
+    b.insert(b.end(), q.b.begin(), q.b.end());
+    c.insert(c.end(), q.cost.begin(), q.cost.end());
+  }
+  std::vector<double> s(k::sinkhorn_log_batch_scratch_doubles(6, 6));
+  std::vector<k::SinkhornResult> out(3);
+  k::sinkhorn_log_batch(3, 6, 6, a.data(), b.data(), c.data(), 0.01, 1000, 1e-9, out.data(), s.data());
+  for (int q = 0; q < 3; ++q) {
+    SCOPED_TRACE(testing::Message() << "batched problem " << q);
+    expect_match(ref(ps[q], 0.01), out[q]);
+  }
 }
 
 TEST_P(SinkhornSimd, F32WithinSpecToleranceOfF64Reference) {
