@@ -20,7 +20,7 @@
 // Otherwise (large |C|/reg) and in float32 (e^-141 is below FLT_MIN: the reason spec
 // §11 forbids the plain kernel in float32) the per-element log-domain form runs.
 //
-// Scaling form (float64, single problem, tried first when K is usable). With u = exp(f) and
+// Scaling form (float64, single and batched, tried first when K is usable). With u = exp(f) and
 // v = exp(g) the two updates read v_j = b_j / sum_i K_ij u_i and u_i = a_i / sum_j K_ij v_j:
 // Sinkhorn-Knopp, which spec §11 notes is iterate-for-iterate the same algorithm (POT's default
 // method). A half-iteration is one matrix-vector product and one division, with no max, exp or
@@ -28,9 +28,9 @@
 // to rounding while every sum and every scaling lies in [2^-960, 2^960]: no term can then
 // overflow (all are >= 0 and <= their sum), and an underflowing product's absolute error
 // (<= 2^-1075) is below 2^-115 of its sum. A running min/max over the real lanes checks that
-// bound at every update, off the dependency chain. If it ever fails (potentials spanning more
-// than ~1300 nats, a zero weight, ...), the problem is rerun from the start in the Gibbs or
-// per-element log form, so the result is always the log-domain algorithm's.
+// bound at every update, off the dependency chain. If it ever fails (a sum or a potential
+// beyond +-665 nats = 2^+-960, a zero weight, ...), the problem (in a batch: its group of
+// lanes) is rerun from the start in the Gibbs or per-element log form.
 #pragma once
 #include <algorithm>
 #include <cmath>
