@@ -257,7 +257,8 @@ SinkhornResult sinkhorn_single(int n1, int n2, const typename T::S* a, const typ
       mmin = std::min(mmin, m[static_cast<size_t>(i) * p2 + j]);
       mmax = std::max(mmax, m[static_cast<size_t>(i) * p2 + j]);
     }
-  // The kernel's range bound (header comment; mmin <= 0 <= mmax); NaN costs fail it too.
+  // The kernel's range bound (header comment; mmin <= 0 <= mmax). A NaN cost is skipped by
+  // min/max here; it turns every scaling and the returned cost into NaN (tested).
   const bool gibbs = sizeof(S) == 8 && mmax - mmin <= S(600);
   if (gibbs) {
     for (int i = 0; i < n1; ++i)
@@ -358,7 +359,8 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
     }
     double mmin = 0.0, mmax = 0.0;
     for (size_t e = 0; e < nn * W; ++e) mmin = std::min(mmin, m[e]), mmax = std::max(mmax, m[e]);
-    // Every lane's kernel meets the range bound (header comment); NaN costs fail it too.
+    // Every lane's kernel meets the range bound (header comment); a NaN cost, skipped by the
+    // min/max, makes its lane's scalings and result NaN (tested).
     const bool gibbs = mmax - mmin <= 600.0;
     if (gibbs)
       for (size_t e = 0; e < nn; ++e) T::store(km + e * W, vexp<T>(T::load(m + e * W)));

@@ -10,6 +10,7 @@
 #include "isa_param.h"
 
 #include <cmath>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -102,6 +103,17 @@ TEST_P(SinkhornSimd, F64EdgeCases) {
   expect_match(ref(p, 0.01, 1), simd(p, 0.01, 1));
   EXPECT_TRUE(std::isnan(simd(p, 0.0).cost));
   EXPECT_TRUE(std::isnan(simd(p, 0.01, -1).cost));
+  // A NaN cost makes the loss NaN (never a finite number): the scaling form's range guard does
+  // not see NaNs, but they reach every scaling and the returned cost.
+  Problem bad = random_problem(10, 10, 11);
+  bad.cost[37] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_TRUE(std::isnan(ref(bad, 0.01).cost));
+  EXPECT_TRUE(std::isnan(simd(bad, 0.01).cost));
+  std::vector<double> bs(k::sinkhorn_log_batch_scratch_doubles(10, 10));
+  k::SinkhornResult br;
+  k::sinkhorn_log_batch(1, 10, 10, bad.a.data(), bad.b.data(), bad.cost.data(), 0.01, 1000, 1e-9,
+                        &br, bs.data());
+  EXPECT_TRUE(std::isnan(br.cost));
   // Point-set form against sinkhorn_points_ref.
   std::vector<double> src = {0.1, 0.2, 0.5, 0.5, 0.9, 0.3}, dst = {0.2, 0.2, 0.4, 0.6};
   std::vector<double> s1(k::sinkhorn_points_scratch_doubles(3, 2));
