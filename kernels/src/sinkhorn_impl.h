@@ -146,21 +146,28 @@ inline void scale_update(int count, int lanes, int n, const typename T::S* kmat,
   }
 }
 
-// ||col - b||_2 with col_j = v_j sum_i K_ij u_i (the scaling form's plan marginal).
+// ||col - b||_2 over the n2 real lanes, with col[c .. c+N) = column(c) for c < lanes.
+template <typename T, typename Column>
+inline double marginal_norm(int n2, int lanes, const typename T::S* b, typename T::S* col,
+                            Column column) {
+  using S = typename T::S;
+  for (int c = 0; c < lanes; c += T::N) T::store(col + c, column(c));
+  S sq = 0;
+  for (int j = 0; j < n2; ++j) sq += (col[j] - b[j]) * (col[j] - b[j]);
+  return std::sqrt(static_cast<double>(sq));
+}
+
+// The scaling form's plan marginal: col_j = v_j sum_i K_ij u_i.
 template <typename T>
 inline double scaled_marginal(int n1, int n2, int lanes, const typename T::S* km, int ld,
                               const typename T::S* u, const typename T::S* v,
                               const typename T::S* b, typename T::S* col) {
-  using S = typename T::S;
-  for (int c = 0; c < lanes; c += T::N) {
+  return marginal_norm<T>(n2, lanes, b, col, [&](int c) {
     typename T::V acc = T::zero();
     for (int i = 0; i < n1; ++i)
       acc = T::fma(T::load(km + static_cast<size_t>(i) * ld + c), T::set1(u[i]), acc);
-    T::store(col + c, T::mul(acc, T::load(v + c)));
-  }
-  S sq = 0;
-  for (int j = 0; j < n2; ++j) sq += (col[j] - b[j]) * (col[j] - b[j]);
-  return std::sqrt(static_cast<double>(sq));
+    return T::mul(acc, T::load(v + c));
+  });
 }
 
 // The scaling form's loop (see the header comment), on K [n1][p2] and K^T [n2][p1]. u [p1] and
@@ -205,23 +212,19 @@ bool knopp_single(int n1, int n2, const typename T::S* km, int p2, const typenam
   return true;
 }
 
-// ||col - b||_2, col_j = sum_i exp(M~_ij + f_i + g_j) (in the reference's order).
+// The log form's plan marginal: col_j = sum_i exp(M~_ij + f_i + g_j), in the reference's order.
 template <typename T>
 inline double single_marginal(int n1, int n2, int lanes, const typename T::S* m, int ld,
                               const typename T::S* f, const typename T::S* g,
                               const typename T::S* b, typename T::S* col) {
-  using S = typename T::S;
-  for (int c = 0; c < lanes; c += T::N) {
+  return marginal_norm<T>(n2, lanes, b, col, [&](int c) {
     typename T::V acc = T::zero();
     for (int i = 0; i < n1; ++i)
       acc = T::add(acc, vexp<T>(T::add(T::add(T::load(m + static_cast<size_t>(i) * ld + c),
                                                 T::set1(f[i])),
                                          T::load(g + c))));
-    T::store(col + c, acc);
-  }
-  S sq = 0;
-  for (int j = 0; j < n2; ++j) sq += (col[j] - b[j]) * (col[j] - b[j]);
-  return std::sqrt(static_cast<double>(sq));
+    return acc;
+  });
 }
 
 template <typename T>
@@ -318,6 +321,57 @@ SinkhornResult sinkhorn_single(int n1, int n2, const typename T::S* a, const typ
   return result;
 }
 
+// Per-lane stopping of a batch group: lane l stops at the first check where its marginal error
+// is below tol, and its iterate (f, g) is frozen into (ff, gf) there; the other lanes go on.
+struct LaneStops {
+  int w, lanes, n1, n2;
+  const double *f, *g;
+  double *ff, *gf;
+  bool done[kSinkLanes] = {};
+  int iters[kSinkLanes];
+  double err[kSinkLanes];
+  int remaining;
+  LaneStops(int w_, int lanes_, int n1_, int n2_, int max_iter, const double* f_, const double* g_,
+            double* ff_, double* gf_)
+      : w(w_), lanes(lanes_), n1(n1_), n2(n2_), f(f_), g(g_), ff(ff_), gf(gf_), remaining(lanes_) {
+    for (int l = 0; l < kSinkLanes; ++l) iters[l] = max_iter, err[l] = std::numeric_limits<double>::quiet_NaN();
+  }
+  void freeze(int l) {
+    for (int i = 0; i < n1; ++i) ff[i * w + l] = f[i * w + l];
+    for (int j = 0; j < n2; ++j) gf[j * w + l] = g[j * w + l];
+  }
+  // A check at iteration `it`; sq[l] = squared marginal error of lane l.
+  void check(int it, const double* sq, double tol) {
+    for (int l = 0; l < lanes; ++l) {
+      if (done[l]) continue;
+      err[l] = std::sqrt(sq[l]);
+      if (err[l] < tol) {
+        done[l] = true;
+        iters[l] = it + 1;
+        --remaining;
+        freeze(l);
+      }
+    }
+  }
+  // max_iter = 0: no check ran; report the violation of the returned (initial) plan.
+  void initial_errors(const double* sq) {
+    for (int l = 0; l < lanes; ++l) err[l] = std::sqrt(sq[l]);
+  }
+  // Freezes the lanes still running, then results[p0 + l] = sum_ij C_ij plan(i, j, l).
+  template <typename Plan>
+  void finish(int p0, const double* cost, SinkhornResult* results, Plan plan) {
+    const size_t nn = static_cast<size_t>(n1) * n2;
+    for (int l = 0; l < lanes; ++l) {
+      if (!done[l]) freeze(l);
+      const size_t p = static_cast<size_t>(p0 + l);
+      double total = 0.0;
+      for (int i = 0; i < n1; ++i)
+        for (int j = 0; j < n2; ++j) total += cost[p * nn + static_cast<size_t>(i) * n2 + j] * plan(i, j, l);
+      results[p] = {total, iters[l], err[l]};
+    }
+  }
+};
+
 template <typename T>
 void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
                     const double* cost, double reg, int max_iter, double tol,
@@ -390,11 +444,7 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
         for (int q = 0; q < W; ++q) ok = ok && l[q] >= kLo && h[q] <= kHi;
         return ok;
       };
-      bool kdone[kSinkLanes] = {};
-      int kiters[kSinkLanes];
-      double kerr[kSinkLanes];
-      for (int l = 0; l < W; ++l) kiters[l] = max_iter, kerr[l] = kNaN;
-      int left = lanes;
+      LaneStops st(W, lanes, n1, n2, max_iter, f, g, ff, gf);
       auto marginal_sq = [&](double* out) {  // col_j = v_j sum_i K_ij u_i
         V sq = T::zero();
         for (int j = 0; j < n2; ++j) {
@@ -405,7 +455,7 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
         }
         T::store(out, sq);
       };
-      for (int it = 0; it < max_iter && left > 0; ++it) {
+      for (int it = 0; it < max_iter && st.remaining > 0; ++it) {
         for (int j = 0; j < n2; ++j) {
           V acc = T::zero();
           for (int i = 0; i < n1; ++i) acc = T::fma(kmat(i, j), T::load(f + i * W), acc);
@@ -424,39 +474,18 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
           if (!in_range()) return false;
           double sq[kSinkLanes];
           marginal_sq(sq);
-          for (int l = 0; l < lanes; ++l) {
-            if (kdone[l]) continue;
-            kerr[l] = std::sqrt(sq[l]);
-            if (kerr[l] < tol) {
-              kdone[l] = true;
-              kiters[l] = it + 1;
-              --left;
-              for (int i = 0; i < n1; ++i) ff[i * W + l] = f[i * W + l];
-              for (int j = 0; j < n2; ++j) gf[j * W + l] = g[j * W + l];
-            }
-          }
+          st.check(it, sq, tol);
         }
       }
       if (!in_range()) return false;
       if (max_iter == 0) {
         double sq[kSinkLanes];
         marginal_sq(sq);
-        for (int l = 0; l < lanes; ++l) kerr[l] = std::sqrt(sq[l]);
+        st.initial_errors(sq);
       }
-      for (int l = 0; l < lanes; ++l) {
-        if (!kdone[l]) {
-          for (int i = 0; i < n1; ++i) ff[i * W + l] = f[i * W + l];
-          for (int j = 0; j < n2; ++j) gf[j * W + l] = g[j * W + l];
-        }
-        const size_t p = static_cast<size_t>(p0 + l);
-        double total = 0.0;
-        for (int i = 0; i < n1; ++i)
-          for (int j = 0; j < n2; ++j) {
-            const double kij = km[(static_cast<size_t>(i) * n2 + j) * W + l];
-            total += cost[p * nn + static_cast<size_t>(i) * n2 + j] * (ff[i * W + l] * kij * gf[j * W + l]);
-          }
-        results[p] = {total, kiters[l], kerr[l]};
-      }
+      st.finish(p0, cost, results, [&](int i, int j, int l) {
+        return ff[i * W + l] * km[(static_cast<size_t>(i) * n2 + j) * W + l] * gf[j * W + l];
+      });
       return true;
     };
     if (gibbs && knopp_group()) continue;
@@ -470,11 +499,7 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
       for (int q = 0; q < count; ++q) T::store(w + q * W, vexp<T>(T::sub(T::load(h + q * W), sh)));
       return sh;
     };
-    bool done[kSinkLanes] = {};
-    int iters[kSinkLanes];
-    double err[kSinkLanes];
-    for (int l = 0; l < W; ++l) iters[l] = max_iter, err[l] = kNaN;
-    int remaining = lanes;
+    LaneStops st(W, lanes, n1, n2, max_iter, f, g, ff, gf);
 
     auto marginal_sq = [&](double* out) {
       V sq = T::zero();
@@ -489,7 +514,7 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
       T::store(out, sq);
     };
 
-    for (int it = 0; it < max_iter && remaining > 0; ++it) {
+    for (int it = 0; it < max_iter && st.remaining > 0; ++it) {
       if (gibbs) {
         const V sf = shifted_exp(n1, f, u);
         for (int j = 0; j < n2; ++j) {
@@ -526,38 +551,17 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
       if (it % 10 == 0) {
         double sq[kSinkLanes];
         marginal_sq(sq);
-        for (int l = 0; l < lanes; ++l) {
-          if (done[l]) continue;
-          err[l] = std::sqrt(sq[l]);
-          if (err[l] < tol) {  // freeze this problem's iterate at its own stopping check
-            done[l] = true;
-            iters[l] = it + 1;
-            --remaining;
-            for (int i = 0; i < n1; ++i) ff[i * W + l] = f[i * W + l];
-            for (int j = 0; j < n2; ++j) gf[j * W + l] = g[j * W + l];
-          }
-        }
+        st.check(it, sq, tol);
       }
     }
-    if (max_iter == 0) {  // no check ran: report the violation of the returned (initial) plan
+    if (max_iter == 0) {
       double sq[kSinkLanes];
       marginal_sq(sq);
-      for (int l = 0; l < lanes; ++l) err[l] = std::sqrt(sq[l]);
+      st.initial_errors(sq);
     }
-    for (int l = 0; l < lanes; ++l) {
-      if (!done[l]) {
-        for (int i = 0; i < n1; ++i) ff[i * W + l] = f[i * W + l];
-        for (int j = 0; j < n2; ++j) gf[j * W + l] = g[j * W + l];
-      }
-      const size_t p = static_cast<size_t>(p0 + l);
-      double total = 0.0;
-      for (int i = 0; i < n1; ++i)
-        for (int j = 0; j < n2; ++j) {
-          const double z = (m[(static_cast<size_t>(i) * n2 + j) * W + l] + ff[i * W + l]) + gf[j * W + l];
-          total += cost[p * nn + static_cast<size_t>(i) * n2 + j] * vexp<F64x1>(z);
-        }
-      results[p] = {total, iters[l], err[l]};
-    }
+    st.finish(p0, cost, results, [&](int i, int j, int l) {
+      return vexp<F64x1>((m[(static_cast<size_t>(i) * n2 + j) * W + l] + ff[i * W + l]) + gf[j * W + l]);
+    });
   }
 }
 
