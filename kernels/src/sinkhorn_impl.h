@@ -116,13 +116,34 @@ inline void kernel_update(int count, int lanes, const typename T::S* kmat, int l
   }
 }
 
-// out[c] = w[c] / sum_k kmat[k][c] h[k], for lanes c < lanes (multiple of N). lo/hi: running
-// min/max of the sums and quotients over the real lanes c < n (a NaN is never taken into them,
-// but the 0 or inf that precedes any NaN here is).
+// The scaling form's range bound (header comment): running per-lane min/max of its sums and
+// scalings. A NaN is never taken into them, but the 0 or inf that precedes any NaN here is.
+template <typename T>
+struct ScaleRange {
+  using S = typename T::S;
+  using V = typename T::V;
+  V lo = T::set1(S(1)), hi = T::set1(S(1));
+  void track(V sum, V q) {
+    lo = T::min(T::min(sum, q), lo);  // min(x, lo) keeps lo when x is NaN
+    hi = T::max(T::max(sum, q), hi);
+  }
+  bool ok() const {  // every lane within [2^-960, 2^960]
+    alignas(64) S l[16], h[16];
+    T::store(l, lo);
+    T::store(h, hi);
+    const S kLo = std::ldexp(S(1), -960), kHi = std::ldexp(S(1), 960);
+    bool in = true;
+    for (int q = 0; q < T::N; ++q) in = in && l[q] >= kLo && h[q] <= kHi;
+    return in;
+  }
+};
+
+// out[c] = w[c] / sum_k kmat[k][c] h[k], for lanes c < lanes (multiple of N); the sums and
+// quotients of the real lanes c < n go into `range`.
 template <typename T>
 inline void scale_update(int count, int lanes, int n, const typename T::S* kmat, int ld,
                          const typename T::S* h, const typename T::S* w, typename T::S* out,
-                         typename T::V& lo, typename T::V& hi) {
+                         ScaleRange<T>& range) {
   using S = typename T::S;
   using V = typename T::V;
   alignas(64) static constexpr S kIota[16] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
@@ -140,9 +161,7 @@ inline void scale_update(int count, int lanes, int n, const typename T::S* kmat,
     const V q = T::div(T::load(w + c), sum);
     T::store(out + c, q);
     const auto real = T::lt(T::add(T::load(kIota), T::set1(S(c))), T::set1(S(n)));
-    const V rs = T::select(real, sum, one), rq = T::select(real, q, one);
-    lo = T::min(T::min(rs, rq), lo);  // min(x, lo) keeps lo when x is NaN
-    hi = T::max(T::max(rs, rq), hi);
+    range.track(T::select(real, sum, one), T::select(real, q, one));
   }
 }
 
@@ -179,26 +198,16 @@ bool knopp_single(int n1, int n2, const typename T::S* km, int p2, const typenam
                   typename T::S tol, typename T::S* u, typename T::S* v, typename T::S* col,
                   SinkhornResult* result) {
   using S = typename T::S;
-  using V = typename T::V;
   const int l1 = round_up(n1, T::N), l2 = round_up(n2, T::N);
-  const S kLo = std::ldexp(S(1), -960), kHi = std::ldexp(S(1), 960);
   std::fill(u, u + p1, S(1));  // f = 0
   std::fill(v, v + p2, S(1));  // g = 0 (read only by the max_iter = 0 marginal)
-  V lo = T::set1(S(1)), hi = T::set1(S(1));
-  auto in_range = [&] {
-    alignas(64) S l[16], h[16];
-    T::store(l, lo);
-    T::store(h, hi);
-    bool ok = true;
-    for (int q = 0; q < T::N; ++q) ok = ok && l[q] >= kLo && h[q] <= kHi;
-    return ok;
-  };
+  ScaleRange<T> range;
   bool checked = false;
   for (int it = 0; it < max_iter; ++it) {
-    scale_update<T>(n1, l2, n2, km, p2, u, bpad, v, lo, hi);  // v_j = b_j / sum_i K_ij u_i
-    scale_update<T>(n2, l1, n1, kt, p1, v, apad, u, lo, hi);  // u_i = a_i / sum_j K_ij v_j
+    scale_update<T>(n1, l2, n2, km, p2, u, bpad, v, range);  // v_j = b_j / sum_i K_ij u_i
+    scale_update<T>(n2, l1, n1, kt, p1, v, apad, u, range);  // u_i = a_i / sum_j K_ij v_j
     if (it % 10 == 0) {
-      if (!in_range()) return false;
+      if (!range.ok()) return false;
       result->marginal_error = scaled_marginal<T>(n1, n2, l2, km, p2, u, v, bpad, col);
       checked = true;
       if (result->marginal_error < tol) {
@@ -207,7 +216,7 @@ bool knopp_single(int n1, int n2, const typename T::S* km, int p2, const typenam
       }
     }
   }
-  if (!in_range()) return false;
+  if (!range.ok()) return false;
   if (!checked) result->marginal_error = scaled_marginal<T>(n1, n2, l2, km, p2, u, v, bpad, col);
   return true;
 }
@@ -430,20 +439,7 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
       }
       std::fill(f, f + n1 * W, 1.0);
       std::fill(g, g + n2 * W, 1.0);
-      const double kLo = std::ldexp(1.0, -960), kHi = std::ldexp(1.0, 960);
-      V lo = T::set1(1.0), hi = T::set1(1.0);
-      auto track = [&](V sum, V q) {
-        lo = T::min(T::min(sum, q), lo);  // min(x, lo) keeps lo when x is NaN
-        hi = T::max(T::max(sum, q), hi);
-      };
-      auto in_range = [&] {
-        alignas(64) double l[kSinkLanes], h[kSinkLanes];
-        T::store(l, lo);
-        T::store(h, hi);
-        bool ok = true;
-        for (int q = 0; q < W; ++q) ok = ok && l[q] >= kLo && h[q] <= kHi;
-        return ok;
-      };
+      ScaleRange<T> range;  // every lane is a real problem (padding lanes copy the last one)
       LaneStops st(W, lanes, n1, n2, max_iter, f, g, ff, gf);
       auto marginal_sq = [&](double* out) {  // col_j = v_j sum_i K_ij u_i
         V sq = T::zero();
@@ -461,23 +457,23 @@ void sinkhorn_batch(int count, int n1, int n2, const double* a, const double* b,
           for (int i = 0; i < n1; ++i) acc = T::fma(kmat(i, j), T::load(f + i * W), acc);
           const V q = T::div(T::load(bl + j * W), acc);
           T::store(g + j * W, q);
-          track(acc, q);
+          range.track(acc, q);
         }
         for (int i = 0; i < n1; ++i) {
           V acc = T::zero();
           for (int j = 0; j < n2; ++j) acc = T::fma(kmat(i, j), T::load(g + j * W), acc);
           const V q = T::div(T::load(u + i * W), acc);
           T::store(f + i * W, q);
-          track(acc, q);
+          range.track(acc, q);
         }
         if (it % 10 == 0) {
-          if (!in_range()) return false;
+          if (!range.ok()) return false;
           double sq[kSinkLanes];
           marginal_sq(sq);
           st.check(it, sq, tol);
         }
       }
-      if (!in_range()) return false;
+      if (!range.ok()) return false;
       if (max_iter == 0) {
         double sq[kSinkLanes];
         marginal_sq(sq);
