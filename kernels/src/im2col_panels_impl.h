@@ -1,0 +1,150 @@
+// im2col_panels for ISAs with masked vector loads (AVX-512, AVX2), included by
+// im2col_panels__<isa>.cpp with a row policy R:
+//   R::V                          one 16-float panel row in registers
+//   R::zero()                     all lanes 0
+//   R::load(src)                  lane l = src[l], l < 16
+//   R::or_s1(v, m, src)           v | lane l = src[l] where bit l of m is set, 0 elsewhere
+//   R::or_s2(v, m, src)           v | lane l = src[2l] where bit 2l of m (32 bits) is set
+//   R::store(dst, v)              16 floats
+// Masked-off lanes are never read (both ISAs suppress faults on them), so a panel row is one
+// masked load per output-row run the panel spans, whatever the borders: the baseline's
+// per-run branches (interior, left/right border, top/bottom) become precomputed lane masks.
+// A lane belongs to at most one run and starts at 0, so OR-ing the runs in is exact (the bits of
+// -0.0 and NaN payloads survive), and every variant writes the baseline's bits.
+#pragma once
+#include <algorithm>
+#include <cstdint>
+
+#include "im2col_panels.h"
+
+namespace osmi::kernels::detail {
+
+namespace im2col_impl {
+
+constexpr int kPanel = 16;
+constexpr int kMaxPanels = kIm2colMaxPixels / kPanel + 2;
+
+// One run of panel lanes inside one output row, with its source masks per kernel column kx:
+// lane l of the panel row reads row[base + kx + S·l] (S = stride), valid where the mask says.
+struct Run {
+  int oy;
+  int base;  // ox0·S − k/2 − S·lane0
+  uint32_t mask[kIm2colMaxK];
+};
+
+// Runs of each panel (panel q: runs[first[q] .. first[q + 1])); returns false if they do not fit.
+template <int S>
+int build_runs(const Im2colSrc& s, int p0, int count, Run* runs, int* first, int max_runs) {
+  const int pad = s.k / 2, panels = (count + kPanel - 1) / kPanel;
+  int n = 0;
+  for (int q = 0; q < panels; ++q) {
+    first[q] = n;
+    const int lanes = std::min(kPanel, count - q * kPanel);
+    for (int l = 0; l < lanes;) {
+      const int p = p0 + q * kPanel + l, oy = p / s.ow, ox = p % s.ow;
+      const int len = std::min(lanes - l, s.ow - ox);
+      if (n == max_runs) return -1;
+      Run& r = runs[n++];
+      r.oy = oy;
+      r.base = ox * S - pad - S * l;
+      for (int kx = 0; kx < s.k; ++kx) {
+        uint32_t m = 0;
+        for (int i = l; i < l + len; ++i) {
+          const int ix = r.base + kx + S * i;
+          if (ix >= 0 && ix < s.w) m |= uint32_t(1) << (S * i);
+        }
+        r.mask[kx] = m;
+      }
+      l += len;
+    }
+  }
+  first[panels] = n;
+  return n;
+}
+
+// Input span the next pixel block reads, prefetched into L2 once per channel (the baseline's
+// rule: each channel row of the block is a separate short stream, too many for the hardware
+// prefetchers). Lines counted from `begin`, at most 128.
+struct Prefetch {
+  size_t begin = 0, lines = 0;
+};
+inline Prefetch next_block_span(const Im2colSrc& s, int p0) {
+  Prefetch pf;
+  if (p0 + s.next_block >= s.npix) return pf;
+  const int pad = s.k / 2;
+  const int q0 = p0 + s.next_block, q1 = std::min(s.npix, q0 + s.next_block) - 1;
+  const int iy0 = std::max(0, (q0 / s.ow) * s.stride - pad);
+  const int iy1 = std::min(s.h - 1, (q1 / s.ow) * s.stride - pad + s.k - 1);
+  pf.begin = static_cast<size_t>(iy0) * s.w;
+  pf.lines = std::min<size_t>(128, (static_cast<size_t>(iy1 + 1) * s.w - pf.begin + 15) / 16);
+  return pf;
+}
+
+template <class R>
+void pointwise(const Im2colSrc& s, int p0, int count, int kk0, int kc, float* dst) {
+  const size_t plane = static_cast<size_t>(s.h) * s.w;
+  const size_t panel_stride = static_cast<size_t>(kc) * kPanel;
+  const int panels = (count + kPanel - 1) / kPanel;
+  const int tail = count - (panels - 1) * kPanel;
+  const uint32_t tail_mask = tail == kPanel ? 0xFFFFu : (uint32_t(1) << tail) - 1;
+  for (int r = 0; r < kc; ++r) {
+    const float* src = s.x + static_cast<size_t>(kk0 + r) * plane + p0;
+    float* d = dst + r * kPanel;
+    for (int q = 0; q < panels; ++q) {
+      __builtin_prefetch(src + q * kPanel + s.next_block, 0, 2);  // never faults
+      R::store(d + q * panel_stride, q + 1 < panels ? R::load(src + q * kPanel)
+                                                    : R::or_s1(R::zero(), tail_mask, src + q * kPanel));
+    }
+  }
+}
+
+template <class R, int S>
+void spatial(const Im2colSrc& s, int p0, int count, int kk0, int kc, float* dst) {
+  constexpr int kMaxRuns = kMaxPanels * 4;  // a panel spans > 4 rows only when ow < 5
+  Run runs[kMaxRuns];
+  int first[kMaxPanels + 1];
+  if (build_runs<S>(s, p0, count, runs, first, kMaxRuns) < 0) {
+    im2col_panels_baseline(s, p0, count, kk0, kc, dst);
+    return;
+  }
+  const int pad = s.k / 2, taps = s.k * s.k, panels = (count + kPanel - 1) / kPanel;
+  const size_t plane = static_cast<size_t>(s.h) * s.w;
+  const size_t panel_stride = static_cast<size_t>(kc) * kPanel;
+  const Prefetch pf = next_block_span(s, p0);
+  int ci = kk0 / taps, ky = (kk0 % taps) / s.k, kx = kk0 % s.k;
+  for (int r = 0; r < kc; ++r) {
+    const float* xc = s.x + static_cast<size_t>(ci) * plane;
+    if (ky == 0 && kx == 0)
+      for (size_t l = 0; l < pf.lines; ++l) __builtin_prefetch(xc + pf.begin + l * 16, 0, 2);
+    float* d = dst + r * kPanel;
+    for (int q = 0; q < panels; ++q) {
+      typename R::V v = R::zero();
+      for (int i = first[q]; i < first[q + 1]; ++i) {
+        const Run& run = runs[i];
+        const int iy = run.oy * S + ky - pad;
+        if (iy < 0 || iy >= s.h) continue;
+        // May point before the row; only the masked lanes, all inside it, are read.
+        const float* src = xc + static_cast<ptrdiff_t>(iy) * s.w + run.base + kx;
+        v = S == 1 ? R::or_s1(v, run.mask[kx], src) : R::or_s2(v, run.mask[kx], src);
+      }
+      R::store(d + q * panel_stride, v);
+    }
+    if (++kx == s.k) {
+      kx = 0;
+      if (++ky == s.k) ky = 0, ++ci;
+    }
+  }
+}
+
+}  // namespace im2col_impl
+
+template <class R>
+void im2col_panels_t(const Im2colSrc& s, int p0, int count, int kk0, int kc, float* dst) {
+  if (s.k == 1 && s.stride == 1) return im2col_impl::pointwise<R>(s, p0, count, kk0, kc, dst);
+  if (s.k > kIm2colMaxK || count > kIm2colMaxPixels) return im2col_panels_baseline(s, p0, count, kk0, kc, dst);
+  if (s.stride == 1) return im2col_impl::spatial<R, 1>(s, p0, count, kk0, kc, dst);
+  if (s.stride == 2) return im2col_impl::spatial<R, 2>(s, p0, count, kk0, kc, dst);
+  im2col_panels_baseline(s, p0, count, kk0, kc, dst);
+}
+
+}  // namespace osmi::kernels::detail
