@@ -8,9 +8,6 @@ namespace osmi::convert {
 namespace {
 
 uint64_t align(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
-bool lifetimes_overlap(const Lifetime& a, const Lifetime& b) {
-  return a.first <= b.last && b.first <= a.last;
-}
 
 }  // namespace
 
@@ -30,7 +27,7 @@ ArenaPlan plan_arena(const std::vector<Lifetime>& buffers, uint64_t alignment) {
     const uint64_t size = align(buffers[i].bytes, alignment);
     busy.clear();
     for (size_t j : placed)
-      if (lifetimes_overlap(buffers[i], buffers[j]))
+      if (buffers_conflict(buffers[i], buffers[j]))
         busy.push_back({plan.offsets[j], plan.offsets[j] + align(buffers[j].bytes, alignment)});
     std::sort(busy.begin(), busy.end());
     // Lowest gap that fits: walk the conflicting ranges in offset order.
@@ -60,7 +57,7 @@ Status check_plan(const std::vector<Lifetime>& buffers, const ArenaPlan& plan) {
   }
   for (size_t i = 0; i < buffers.size(); ++i) {
     for (size_t j = i + 1; j < buffers.size(); ++j) {
-      if (!lifetimes_overlap(buffers[i], buffers[j])) continue;
+      if (!buffers_conflict(buffers[i], buffers[j])) continue;
       const uint64_t ai = plan.offsets[i], bi = ai + buffers[i].bytes;
       const uint64_t aj = plan.offsets[j], bj = aj + buffers[j].bytes;
       if (ai < bj && aj < bi)
@@ -84,10 +81,33 @@ uint64_t arena_lower_bound(const std::vector<Lifetime>& buffers, uint64_t alignm
   }
   int64_t live = 0, best = 0;
   for (int t = 0; t <= last_op; ++t) best = std::max(best, live += delta[t]);
+  // Concurrent branches: the branch-1 buffers live at op i, the branch-2 buffers live at op j
+  // and the others live at both conflict pairwise, so their sum bounds every plan too.
+  bool branches = false;
+  for (const Lifetime& b : buffers) branches |= b.branch != 0;
+  if (branches) {
+    const size_t ops = static_cast<size_t>(last_op) + 1;
+    std::vector<int64_t> live_in[3];
+    for (auto& v : live_in) v.assign(ops, 0);
+    for (const Lifetime& b : buffers)
+      if (b.branch)
+        for (int t = b.first; t <= b.last; ++t) live_in[b.branch][t] += static_cast<int64_t>(align(b.bytes, alignment));
+    for (int i = 0; i <= last_op; ++i) {
+      if (!live_in[1][i]) continue;
+      for (int j = 0; j <= last_op; ++j) {
+        if (!live_in[2][j]) continue;
+        int64_t sum = live_in[1][i] + live_in[2][j];
+        for (const Lifetime& b : buffers)
+          if (!b.branch && b.first <= std::min(i, j) && b.last >= std::max(i, j))
+            sum += static_cast<int64_t>(align(b.bytes, alignment));
+        best = std::max(best, sum);
+      }
+    }
+  }
   return static_cast<uint64_t>(best);
 }
 
-GraphLifetimes graph_lifetimes(const graph::Graph& g) {
+GraphLifetimes graph_lifetimes(const graph::Graph& g, bool concurrent_branches) {
   using graph::TensorKind;
   const int n = static_cast<int>(g.tensors.size());
   const int last_op = std::max(0, static_cast<int>(g.ops.size()) - 1);
@@ -102,7 +122,32 @@ GraphLifetimes graph_lifetimes(const graph::Graph& g) {
     for (int t : op.outputs) touch(t, i);
     if (op.scratch >= 0) touch(op.scratch, i);
   }
+  // The two DarkNet branches: adjacent op ranges, exchanging no tensor (one may only read what
+  // the other reads).
+  std::vector<uint8_t> reads(n, 0), writes(n, 0);  // bit b-1: touched by branch b
+  int lo[3] = {-1, -1, -1}, hi[3] = {-1, -1, -1}, count[3] = {0, 0, 0};
+  for (int i = 0; i < static_cast<int>(g.ops.size()); ++i) {
+    const graph::Op& op = g.ops[i];
+    const int b = op.stage == graph::Stage::DarknetImg ? 1 : op.stage == graph::Stage::DarknetSeg ? 2 : 0;
+    if (!b) continue;
+    if (lo[b] < 0) lo[b] = i;
+    hi[b] = i;
+    ++count[b];
+    for (int t : op.inputs) reads[t] |= uint8_t(b);
+    for (int t : op.outputs) writes[t] |= uint8_t(b);
+    if (op.scratch >= 0) writes[op.scratch] |= uint8_t(b);
+  }
+  bool branches = concurrent_branches && count[1] > 0 && count[2] > 0 &&
+                  count[1] == hi[1] - lo[1] + 1 && count[2] == hi[2] - lo[2] + 1 &&
+                  (hi[1] + 1 == lo[2] || hi[2] + 1 == lo[1]);
+  for (int t = 0; branches && t < n; ++t)
+    if (writes[t] && ((reads[t] | writes[t]) & ~writes[t])) branches = false;  // one writes, other reads
+  for (int t = 0; branches && t < n; ++t)
+    if (writes[t] == 3) branches = false;
+  const int region_lo = std::min(lo[1], lo[2]), region_hi = std::max(hi[1], hi[2]);
+
   GraphLifetimes out;
+  out.branches = branches;
   for (int t = 0; t < n; ++t) {
     const graph::Tensor& tensor = g.tensors[t];
     if (tensor.kind == TensorKind::Weight) continue;
@@ -112,6 +157,15 @@ GraphLifetimes graph_lifetimes(const graph::Graph& g) {
     l.last = last[t] < 0 ? l.first : last[t];
     if (tensor.kind == TensorKind::Input) l.first = 0;     // written by the caller before op 0
     if (tensor.kind == TensorKind::Output) l.last = last_op; // read by the caller after the run
+    if (branches) {
+      const uint8_t touched = reads[t] | writes[t];
+      if (touched == 1 || touched == 2) {
+        l.branch = touched;
+      } else if (touched == 3) {  // read by both: live whichever branch runs when
+        l.first = std::min(l.first, region_lo);
+        l.last = std::max(l.last, region_hi);
+      }
+    }
     out.tensor_ids.push_back(t);
     out.lifetimes.push_back(l);
   }

@@ -25,8 +25,9 @@ std::string grouped(uint64_t v) {
 
 }  // namespace
 
-Status plan_graph(const graph::Graph& g, GraphLifetimes* lifetimes, ArenaPlan* plan) {
-  *lifetimes = graph_lifetimes(g);
+Status plan_graph(const graph::Graph& g, GraphLifetimes* lifetimes, ArenaPlan* plan,
+                  bool concurrent_branches) {
+  *lifetimes = graph_lifetimes(g, concurrent_branches);
   *plan = plan_arena(lifetimes->lifetimes, format::kArenaAlignment);
   return check_plan(lifetimes->lifetimes, *plan);
 }
@@ -83,7 +84,7 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
 
   GraphLifetimes lifetimes;
   ArenaPlan plan;
-  if (!(s = plan_graph(g, &lifetimes, &plan)).ok()) return s;
+  if (!(s = plan_graph(g, &lifetimes, &plan, !o.sequential_plan)).ok()) return s;
 
   ConvertSummary sum;
   sum.params = g.param_count;
@@ -93,6 +94,7 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
   sum.ops = g.ops.size();
   sum.tensors = g.tensors.size();
   sum.text_encoder = text_encoder;
+  sum.concurrent_branches = lifetimes.branches;
   for (const graph::Tensor& t : g.tensors)
     if (t.kind == graph::TensorKind::Weight)
       sum.weights_bytes = format::align_up(sum.weights_bytes, format::kDataAlignment) + t.bytes();
@@ -121,6 +123,7 @@ std::string summary_line(const ConvertOptions& o, const ConvertSummary& s) {
          " MACs, " + std::to_string(s.ops) + " ops, arena " + grouped(s.arena_bytes) +
          " B vs lower bound " + grouped(s.lower_bound_bytes) + " B (" + ratio + "x), weights " +
          grouped(s.weights_bytes) + " B" +
+         (s.concurrent_branches ? ", DarkNets planned to run side by side" : "") +
          (s.text_encoder.empty() ? "" : ", text encoder " + s.text_encoder);
 }
 

@@ -19,6 +19,10 @@ struct ConvertOptions {
   // Build and plan, write nothing. Needs --config or --weights; a checkpoint, when given, is
   // still fully checked. Plans the paper config from its JSON alone.
   bool plan_only = false;
+  // Arena plan for sequential execution only: the two DarkNets may share bytes, so the runtime
+  // runs them one after the other (smaller arena: 71 vs 118 MB for the paper config). Default:
+  // their buffers are kept apart so that a session with >= 2 threads runs them side by side.
+  bool sequential_plan = false;
 };
 
 struct ConvertSummary {
@@ -31,10 +35,12 @@ struct ConvertSummary {
   size_t ops = 0;
   size_t tensors = 0;
   std::string text_encoder;  // recorded offline text encoder; empty = none
+  bool concurrent_branches = false;  // the plan keeps the two DarkNets' buffers apart
 };
 
 // Plans the graph's arena and checks the plan with the independent overlap checker.
-Status plan_graph(const graph::Graph& g, GraphLifetimes* lifetimes, ArenaPlan* plan);
+Status plan_graph(const graph::Graph& g, GraphLifetimes* lifetimes, ArenaPlan* plan,
+                  bool concurrent_branches = true);
 
 Status convert(const ConvertOptions& options, ConvertSummary* summary);
 

@@ -10,8 +10,8 @@ namespace {
 
 constexpr const char* kUsage =
     "usage: osmi-convert --weights W.safetensors [--config C.json] [--darknet-img D.weights] "
-    "[--darknet-seg D.weights] -o M.osmi\n"
-    "       osmi-convert --plan-only (--config C.json | --weights W.safetensors)\n";
+    "[--darknet-seg D.weights] [--sequential-plan] -o M.osmi\n"
+    "       osmi-convert --plan-only (--config C.json | --weights W.safetensors) [--sequential-plan]\n";
 
 int fail(const std::string& message) {
   std::fprintf(stderr, "osmi-convert: %s\n", message.c_str());
@@ -35,6 +35,10 @@ int main(int argc, char** argv) {
     }
     if (arg == "--plan-only") {
       o.plan_only = true;
+      continue;
+    }
+    if (arg == "--sequential-plan") {  // smaller arena; the DarkNets then never run side by side
+      o.sequential_plan = true;
       continue;
     }
     auto it = valued.find(arg);

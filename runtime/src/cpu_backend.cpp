@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "backend.h"
+#include "branch_plan.h"
 #include "model_checks.h"
 #include "osmi/format.h"
 #include "osmi/kernels/attention.h"
@@ -181,6 +182,7 @@ class CpuBackend final : public Backend {
   Status prepare(const Model& model, unsigned char* arena, const BackendOptions& options) override;
   Status run(RunStats* stats) override;
   size_t extra_scratch_bytes() const override { return extra_.n * sizeof(float); }
+  bool concurrent_branches() const override { return branches_.ok; }
   size_t converted_weight_bytes() const override {
     size_t b = 0;
     for (const auto& kv : converted_) b += kv.second.n * sizeof(float);
@@ -231,10 +233,15 @@ class CpuBackend final : public Backend {
   Status convert_weights(const fb::Op& op, bool reference);
   Status convert(int tensor, Layout layout);
 
+  Status bind_all(const BackendOptions& options);
+  void run_branch(int b, RunStats* stats);
+
   const Model* model_ = nullptr;
   unsigned char* arena_ = nullptr;
   ThreadPool* pool_ = nullptr;
-  int threads_ = 1;
+  int threads_ = 1;       // threads the current op is bound for
+  BranchRanges branches_; // ok: the two DarkNets run side by side, one thread each
+  double branch_ms_[2] = {0, 0};
   std::vector<Step> steps_;
   std::map<std::pair<int, Layout>, Floats> converted_;
   size_t extra_need_ = 0;
@@ -534,16 +541,23 @@ Status CpuBackend::prepare(const Model& model, unsigned char* arena, const Backe
   model_ = &model;
   arena_ = arena;
   pool_ = options.reference ? nullptr : options.pool;
-  threads_ = pool_ ? pool_->threads() : 1;
-  steps_.clear();
   converted_.clear();
-  extra_need_ = 0;
   const auto* ops = model.graph().ops();
   if (!ops) return Status::Ok();
   for (const fb::Op* op : *ops) OSMI_RETURN_IF_ERROR(convert_weights(*op, options.reference));
-  steps_.reserve(ops->size());
-  for (const fb::Op* op : *ops) {
-    steps_.push_back(options.reference ? bind_reference(*op) : bind(*op));
+  branches_ = BranchRanges{};
+  if (pool_ && pool_->threads() >= 2 && options.concurrent_branches)
+    branches_ = find_concurrent_branches(model);
+  OSMI_RETURN_IF_ERROR(bind_all(options));
+  if (branches_.ok) {
+    // A branch op that needs the shared session buffer cannot run beside the other branch.
+    bool shared = false;
+    for (int b = 0; b < 2; ++b)
+      for (int i = branches_.first[b]; i <= branches_.last[b]; ++i) shared |= steps_[i].extra_scratch;
+    if (shared) {
+      branches_ = BranchRanges{};
+      OSMI_RETURN_IF_ERROR(bind_all(options));
+    }
   }
   if (extra_need_) {
     extra_ = Floats(extra_need_);
@@ -558,23 +572,72 @@ Status CpuBackend::prepare(const Model& model, unsigned char* arena, const Backe
   return Status::Ok();
 }
 
+// Binds every op; the ops of concurrent branches for one thread (their scratch then comes from
+// the file's plan, which holds one thread's).
+Status CpuBackend::bind_all(const BackendOptions& options) {
+  const auto* ops = model_->graph().ops();
+  steps_.clear();
+  extra_need_ = 0;
+  steps_.reserve(ops->size());
+  const int pool_threads = pool_ ? pool_->threads() : 1;
+  for (int i = 0; i < static_cast<int>(ops->size()); ++i) {
+    const bool in_branch = branches_.ok && ((i >= branches_.first[0] && i <= branches_.last[0]) ||
+                                            (i >= branches_.first[1] && i <= branches_.last[1]));
+    threads_ = in_branch ? 1 : pool_threads;
+    const fb::Op& op = *ops->Get(static_cast<uint32_t>(i));
+    steps_.push_back(options.reference ? bind_reference(op) : bind(op));
+  }
+  threads_ = pool_threads;
+  return Status::Ok();
+}
+
+// One branch's ops on the calling thread, kernels single-threaded (no pool).
+void CpuBackend::run_branch(int b, RunStats* stats) {
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point t0 = Clock::now();
+  for (int i = branches_.first[b]; i <= branches_.last[b]; ++i)
+    std::visit([](const auto& a) { execute(a, nullptr); }, steps_[static_cast<size_t>(i)].args);
+  if (stats) branch_ms_[b] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
 Status CpuBackend::run(RunStats* stats) {
   ThreadPool* pool = pool_;
-  if (!stats) {
-    for (const Step& s : steps_) std::visit([pool](const auto& a) { execute(a, pool); }, s.args);
-    return Status::Ok();
-  }
   using Clock = std::chrono::steady_clock;
-  for (double& t : stats->stage_ms) t = 0;
+  if (stats)
+    for (double& t : stats->stage_ms) t = 0;
   const Clock::time_point start = Clock::now();
   Clock::time_point t = start;
-  for (const Step& s : steps_) {
+  const int n = static_cast<int>(steps_.size());
+  const int region_first = branches_.ok ? std::min(branches_.first[0], branches_.first[1]) : n;
+  const int region_last = branches_.ok ? std::max(branches_.last[0], branches_.last[1]) : n;
+  for (int i = 0; i < n; ++i) {
+    if (i == region_first) {
+      // The two DarkNets side by side: pool task b runs branch b on its own thread. Their
+      // results are the sequential ones bit for bit (each kernel's result does not depend on
+      // its thread count), and the plan was checked to keep their bytes apart.
+      struct Ctx { CpuBackend* self; RunStats* stats; } ctx{this, stats};
+      pool->run_indexed(2, [](void* c, int b, int) {
+        auto* x = static_cast<Ctx*>(c);
+        x->self->run_branch(b, x->stats);
+      }, &ctx);
+      if (stats) {
+        // Each DarkNet stage gets its own thread's time; they overlap, so stages sum past total.
+        for (int b = 0; b < 2; ++b) stats->stage_ms[steps_[static_cast<size_t>(branches_.first[b])].stage] += branch_ms_[b];
+        t = Clock::now();
+      }
+      i = region_last;
+      continue;
+    }
+    const Step& s = steps_[static_cast<size_t>(i)];
     std::visit([pool](const auto& a) { execute(a, pool); }, s.args);
-    const Clock::time_point now = Clock::now();
-    stats->stage_ms[s.stage] += std::chrono::duration<double, std::milli>(now - t).count();
-    t = now;
+    if (stats) {
+      const Clock::time_point now = Clock::now();
+      stats->stage_ms[s.stage] += std::chrono::duration<double, std::milli>(now - t).count();
+      t = now;
+    }
   }
-  stats->total_ms = std::chrono::duration<double, std::milli>(t - start).count();
+  // To the end of the last op: without concurrent branches the stages sum to the total exactly.
+  if (stats) stats->total_ms = std::chrono::duration<double, std::milli>(t - start).count();
   return Status::Ok();
 }
 

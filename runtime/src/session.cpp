@@ -190,6 +190,7 @@ Status Session::create(const Model& model, const SessionOptions& options,
   bo.reference = options.reference_kernels;
   bo.pool = impl.pool.get();
   bo.cuda_tf32 = options.cuda_precision == CudaPrecision::kTf32;
+  bo.concurrent_branches = options.concurrent_branches;
   OSMI_RETURN_IF_ERROR(impl.backend->prepare(model, impl.arena, bo));
 
   if (options.prefault) {
@@ -305,6 +306,7 @@ bool Session::reference_kernels() const { return impl_->options.reference_kernel
 const WarmupStats& Session::warmup_stats() const { return impl_->warmup; }
 const Model& Session::model() const { return *impl_->model; }
 Device Session::device() const { return impl_->backend->device(); }
+bool Session::concurrent_branches() const { return impl_->backend->concurrent_branches(); }
 const std::string& Session::device_note() const { return impl_->device_note; }
 
 const char* stage_name(int stage) {

@@ -77,6 +77,78 @@ TEST(ArenaPlanner, RandomizedLifetimesAreOverlapFree) {
   }
 }
 
+// Branch tags (the two DarkNets, run side by side): a branch-1 and a branch-2 buffer never share
+// a byte whatever their op indices; checked here directly, not through check_plan.
+TEST(ArenaPlanner, BranchBuffersNeverShareBytes) {
+  std::mt19937 rng(777);
+  for (int trial = 0; trial < 200; ++trial) {
+    const int n = 1 + static_cast<int>(rng() % 50), ops = 1 + static_cast<int>(rng() % 30);
+    std::vector<Lifetime> buf(n);
+    for (Lifetime& b : buf) {
+      b.first = static_cast<int>(rng() % ops);
+      b.last = b.first + static_cast<int>(rng() % (ops - b.first));
+      b.bytes = 1 + rng() % 50000;
+      b.branch = static_cast<int>(rng() % 3);
+    }
+    const ArenaPlan p = plan_arena(buf, 64);
+    ASSERT_TRUE(check_plan(buf, p).ok()) << "trial " << trial;
+    EXPECT_GE(p.arena_bytes, p.lower_bound_bytes);
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < n; ++j) {
+        if (buf[i].branch != 1 || buf[j].branch != 2) continue;
+        const bool apart = p.offsets[i] + buf[i].bytes <= p.offsets[j] ||
+                           p.offsets[j] + buf[j].bytes <= p.offsets[i];
+        ASSERT_TRUE(apart) << "trial " << trial << ": buffers " << i << " and " << j;
+      }
+  }
+  // check_plan itself refuses a cross-branch overlap that a sequential plan would allow.
+  const std::vector<Lifetime> two = {{128, 0, 0, 1}, {128, 1, 1, 2}};
+  ArenaPlan shared;
+  shared.offsets = {0, 0};
+  shared.arena_bytes = 128;
+  EXPECT_FALSE(check_plan(two, shared).ok());
+  std::vector<Lifetime> untagged = two;
+  for (Lifetime& b : untagged) b.branch = 0;
+  EXPECT_TRUE(check_plan(untagged, shared).ok());
+}
+
+// The real graphs: each DarkNet's tensors get its branch, and nothing else does; a sequential
+// plan has no tags and a smaller (or equal) arena.
+TEST(ArenaPlanner, DarknetsAreTaggedAsConcurrentBranches) {
+  for (const char* name : {"tiny", "demo", "paper"}) {
+    graph::Graph g;
+    ASSERT_TRUE(graph::build_osmi3d_graph(testing::load_named_config(name), nullptr, &g).ok());
+    const GraphLifetimes gl = graph_lifetimes(g, true);
+    ASSERT_TRUE(gl.branches) << name;
+    std::vector<int> branch_of(g.tensors.size(), -1);
+    for (size_t i = 0; i < gl.tensor_ids.size(); ++i) branch_of[gl.tensor_ids[i]] = gl.lifetimes[i].branch;
+    int tagged[3] = {0, 0, 0};
+    for (const graph::Op& op : g.ops) {
+      const int want = op.stage == graph::Stage::DarknetImg ? 1 : op.stage == graph::Stage::DarknetSeg ? 2 : 0;
+      std::vector<int> ts = op.outputs;
+      if (op.scratch >= 0) ts.push_back(op.scratch);
+      for (int t : ts) {
+        if (want) {
+          EXPECT_EQ(branch_of[t], want) << name << " " << op.name;
+        }
+        ++tagged[branch_of[t] < 0 ? 0 : branch_of[t]];
+      }
+    }
+    EXPECT_GT(tagged[1], 10) << name;
+    EXPECT_EQ(tagged[1], tagged[2]) << name << ": the two DarkNets have the same ops";
+    GraphLifetimes seq_l, conc_l;
+    ArenaPlan seq, conc;
+    ASSERT_TRUE(plan_graph(g, &seq_l, &seq, false).ok());
+    ASSERT_TRUE(plan_graph(g, &conc_l, &conc, true).ok());
+    EXPECT_FALSE(seq_l.branches);
+    for (const Lifetime& l : seq_l.lifetimes) EXPECT_EQ(l.branch, 0);
+    EXPECT_LE(seq.arena_bytes, conc.arena_bytes) << name;
+    std::printf("[plan] %s: sequential arena %llu B, concurrent DarkNets %llu B\n", name,
+                static_cast<unsigned long long>(seq.arena_bytes),
+                static_cast<unsigned long long>(conc.arena_bytes));
+  }
+}
+
 // Graph lifetimes: inputs from op 0, outputs to the end, scratch within its op.
 TEST(ArenaPlanner, GraphLifetimeRules) {
   graph::Graph g;

@@ -37,6 +37,7 @@ gtest_discover_tests(osmi_runtime_no_alloc_tests TEST_PREFIX "runtime.")
 
 # Optimized (packed SIMD, threaded) backend vs reference mode; packing verification; real-time
 # session options (budget/deadline, warm-up, mlock, pinning).
-add_executable(osmi_runtime_optimized_tests optimized_backend_test.cpp)
+# concurrent_branches_test: the two DarkNets side by side vs sequential, and the plans that forbid it.
+add_executable(osmi_runtime_optimized_tests optimized_backend_test.cpp concurrent_branches_test.cpp)
 target_link_libraries(osmi_runtime_optimized_tests PRIVATE osmi_test_graph_builder GTest::gtest GTest::gtest_main)
 gtest_discover_tests(osmi_runtime_optimized_tests TEST_PREFIX "runtime.")

@@ -113,6 +113,12 @@ std::vector<uint8_t> all_ops_model(bool packed) {
   GraphBuilder g(21);
   const int img = g.input("img", {3, 8, 8});
   const int c1 = g.conv2d("conv1", img, 8, 3, 2, fb::Activation::LeakyReLU);   // [8,4,4]
+  g.ops.back().stage = fb::Stage::DarknetImg;
+  // A second branch beside it: at >= 2 threads the two run side by side (concurrent branches).
+  const int seg = g.input("seg", {3, 8, 8});
+  const int c1s = g.conv2d("conv1_seg", seg, 8, 3, 2, fb::Activation::LeakyReLU);
+  g.ops.back().stage = fb::Stage::DarknetSeg;
+  g.mark_output(c1s);
   const int pool = g.avgpool("pool", c1);                                    // [8,2,2]
   const int tok = g.to_tokens("tokens", pool);                               // [4,8]
   const int lang = g.input("lang", {1, 8});
@@ -184,7 +190,10 @@ TEST(NoAllocation, TwoHundredRunsAllocateNothing) {
     ASSERT_TRUE(Session::create(*li.model, o, &s).ok());
     std::mt19937 rng(3);
     std::uniform_real_distribution<float> u(-1, 1);
-    for (const char* name : {"img", "lang", "gt"}) {
+    // The row-major file carries no conv scratch (only pack_weights adds the kernels' need), so
+    // its convs use the shared session buffer and the branches cannot run side by side.
+    EXPECT_EQ(s->concurrent_branches(), !c.reference && c.threads >= 2 && c.packed_file);
+    for (const char* name : {"img", "seg", "lang", "gt"}) {
       size_t n = 0;
       float* p = s->input_data(name, &n);
       ASSERT_NE(p, nullptr) << name;
