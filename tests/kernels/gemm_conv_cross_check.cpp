@@ -1,7 +1,7 @@
 // gemm_packed and conv2d_packed against the references on every ISA the CPU runs, without
 // gtest, so the same check runs natively (ctest) and on a cross-compiled ARM build under qemu,
 // where no target gtest exists:
-//   srcs="dispatch thread_pool gemm_packed gemm_ukernel_scalar gemm_ukernel__neon conv2d_packed
+//   srcs="dispatch thread_pool gemm_packed gemm_ukernel_scalar gemm_ukernel__neon conv2d_packed im2col_panels
 //         conv2d_ref linear_ref"
 //   aarch64-linux-gnu-g++ -std=c++20 -O2 -static -DOSMI_KERNELS_ARM=1 -Ikernels/include
 //     -Ikernels/src tests/kernels/gemm_conv_cross_check.cpp $(for s in $srcs; do
