@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """osmi bench on the committed tiny model: the optimized kernels report the ISA in use (the one
 forced with OSMI_ISA), --reference-kernels reports the reference path, both report the session's
-extra memory, and the thread count / pinning options reach the report.
+extra memory, the thread count / pinning options reach the report, and whether the DarkNets run
+side by side (default plan, 2 threads) or not (one thread, or osmi-convert --sequential-plan).
 usage: test_bench_cli.py OSMI OSMI_CONVERT CHECKPOINT"""
 import json
 import os
@@ -25,8 +26,19 @@ with tempfile.TemporaryDirectory() as d:
     assert j["isa"] == "scalar" and j["kernels"] == "optimized", j
     # A pre-packed file on the optimized kernels converts nothing at create.
     assert j["session_converted_weight_bytes"] == 0, j
+    assert j["concurrent_branches"] is False, j  # one thread
     j = bench("--threads", "2", "--pin")
     assert j["threads"] == 2 and j["pinned_workers"] is True, j
+    # osmi-convert's default plan lets a 2-thread session run the two DarkNets side by side...
+    assert j["concurrent_branches"] is True, j
+    # ...and --sequential-plan does not (a smaller arena, checked by the runtime itself).
+    seq = os.path.join(d, "tiny_seq.osmi")
+    subprocess.run([convert, "--weights", ckpt, "--sequential-plan", "-o", seq], check=True, capture_output=True)
+    r = subprocess.run([osmi, "bench", "--model", seq, "--iters", "3", "--threads", "2", "--json"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    js = json.loads(r.stdout)
+    assert js["concurrent_branches"] is False and js["arena_bytes"] < j["arena_bytes"], (js, j)
     j = bench("--reference-kernels")
     assert j["isa"] == "scalar-reference" and j["kernels"] == "reference", j
     # ...while the reference kernels need the packed weights unpacked once.
