@@ -13,6 +13,7 @@
 // -0.0 and NaN payloads survive), and every variant writes the baseline's bits.
 #pragma once
 #include <algorithm>
+#include <cstddef>
 #include <cstdint>
 
 #include "im2col_panels.h"
@@ -124,7 +125,7 @@ void spatial(const Im2colSrc& s, int p0, int count, int kk0, int kc, float* dst)
         const int iy = run.oy * S + ky - pad;
         if (iy < 0 || iy >= s.h) continue;
         // May point before the row; only the masked lanes, all inside it, are read.
-        const float* src = xc + static_cast<ptrdiff_t>(iy) * s.w + run.base + kx;
+        const float* src = xc + static_cast<std::ptrdiff_t>(iy) * s.w + run.base + kx;
         v = S == 1 ? R::or_s1(v, run.mask[kx], src) : R::or_s2(v, run.mask[kx], src);
       }
       R::store(d + q * panel_stride, v);
