@@ -122,52 +122,32 @@ GraphLifetimes graph_lifetimes(const graph::Graph& g, bool concurrent_branches) 
     for (int t : op.outputs) touch(t, i);
     if (op.scratch >= 0) touch(op.scratch, i);
   }
-  // The two branches: each DarkNet's ops, and the ops after them that read only that branch's
-  // tensors (its SimpleFusion), up to the first op that belongs to neither. Every op of that
-  // region belongs to one branch, no tensor one branch writes is touched by the other.
-  const int n_ops = static_cast<int>(g.ops.size());
-  std::vector<int> op_branch(static_cast<size_t>(n_ops), 0), made_by(n, 0);
-  int region_lo = -1, region_hi = -1;
-  bool branches = concurrent_branches;
-  for (int i = 0; i < n_ops && branches; ++i) {
-    const graph::Op& op = g.ops[i];
-    int b = op.stage == graph::Stage::DarknetImg ? 1 : op.stage == graph::Stage::DarknetSeg ? 2 : 0;
-    if (!b && region_lo >= 0 && region_hi == -1) {  // inside the region: follow the data
-      int from = -1;
-      for (int t : op.inputs) {
-        if (g.tensors[t].kind == TensorKind::Weight) continue;
-        const int m = made_by[t];
-        from = from == -1 ? m : (from == m ? from : 0);
-      }
-      b = from > 0 ? from : 0;
-    }
-    if (b && region_hi != -1) branches = false;  // a branch op after the region ended
-    if (b && region_lo < 0) region_lo = i;
-    if (!b && region_lo >= 0 && region_hi == -1) region_hi = i - 1;
-    op_branch[i] = b;
-    for (int t : op.outputs) made_by[t] = b;
-  }
-  if (region_lo >= 0 && region_hi == -1) region_hi = n_ops - 1;
+  // The two DarkNet branches: adjacent op ranges, exchanging no tensor (one may only read what
+  // the other reads).
   std::vector<uint8_t> reads(n, 0), writes(n, 0);  // bit b-1: touched by branch b
-  int count[3] = {0, 0, 0};
-  for (int i = 0; i < n_ops && branches; ++i) {
-    const int b = op_branch[i];
-    if (!b) continue;
-    ++count[b];
+  int lo[3] = {-1, -1, -1}, hi[3] = {-1, -1, -1}, count[3] = {0, 0, 0};
+  for (int i = 0; i < static_cast<int>(g.ops.size()); ++i) {
     const graph::Op& op = g.ops[i];
+    const int b = op.stage == graph::Stage::DarknetImg ? 1 : op.stage == graph::Stage::DarknetSeg ? 2 : 0;
+    if (!b) continue;
+    if (lo[b] < 0) lo[b] = i;
+    hi[b] = i;
+    ++count[b];
     for (int t : op.inputs) reads[t] |= uint8_t(b);
     for (int t : op.outputs) writes[t] |= uint8_t(b);
     if (op.scratch >= 0) writes[op.scratch] |= uint8_t(b);
   }
-  branches = branches && count[1] > 0 && count[2] > 0;
+  bool branches = concurrent_branches && count[1] > 0 && count[2] > 0 &&
+                  count[1] == hi[1] - lo[1] + 1 && count[2] == hi[2] - lo[2] + 1 &&
+                  (hi[1] + 1 == lo[2] || hi[2] + 1 == lo[1]);
   for (int t = 0; branches && t < n; ++t)
     if (writes[t] && ((reads[t] | writes[t]) & ~writes[t])) branches = false;  // one writes, other reads
   for (int t = 0; branches && t < n; ++t)
     if (writes[t] == 3) branches = false;
+  const int region_lo = std::min(lo[1], lo[2]), region_hi = std::max(hi[1], hi[2]);
 
   GraphLifetimes out;
   out.branches = branches;
-  out.op_branch = branches ? op_branch : std::vector<int>(static_cast<size_t>(n_ops), 0);
   for (int t = 0; t < n; ++t) {
     const graph::Tensor& tensor = g.tensors[t];
     if (tensor.kind == TensorKind::Weight) continue;

@@ -10,7 +10,7 @@
 namespace osmi::convert {
 
 // A buffer live over op indices [first, last] inclusive. `branch` 1 or 2: touched by the ops of
-// one of two concurrent branches (each DarkNet with its fusion, which the runtime may run side by side on
+// one of two concurrent branches (the two DarkNets, which the runtime may run side by side on
 // two threads); a branch-1 buffer conflicts with every branch-2 buffer whatever the indices.
 struct Lifetime {
   uint64_t bytes = 0;
@@ -46,17 +46,14 @@ uint64_t arena_lower_bound(const std::vector<Lifetime>& buffers, uint64_t alignm
 
 // Arena tensors of a graph (every kind but Weight) and their lifetimes: inputs live from op 0,
 // outputs to the last op, scratch only within its op, activations from producer to last reader.
-// With `concurrent_branches`: the two branches are the DarknetImg and the DarknetSeg ops, each
-// followed by the ops that read only its tensors (its SimpleFusion), up to the first op of
-// neither; if every op of that region is in one branch and no tensor one branch writes is
-// touched by the other, each tensor touched by one branch only gets that branch, and a tensor
-// both only read lives over the whole region. `branches` says whether that applied (otherwise
-// the plan is the sequential one); op_branch is each op's branch (0 outside).
+// With `concurrent_branches`, and if the DarkNetImg and DarkNetSeg ops are two adjacent op
+// ranges that exchange no tensor, each tensor touched by one branch only gets that branch, and
+// a tensor both read (an input of both) lives over both ranges; `branches` reports whether that
+// applied (otherwise the plan is the sequential one).
 struct GraphLifetimes {
   std::vector<int> tensor_ids;
   std::vector<Lifetime> lifetimes;
   bool branches = false;
-  std::vector<int> op_branch;
 };
 GraphLifetimes graph_lifetimes(const graph::Graph& g, bool concurrent_branches = true);
 

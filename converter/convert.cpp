@@ -123,7 +123,7 @@ std::string summary_line(const ConvertOptions& o, const ConvertSummary& s) {
          " MACs, " + std::to_string(s.ops) + " ops, arena " + grouped(s.arena_bytes) +
          " B vs lower bound " + grouped(s.lower_bound_bytes) + " B (" + ratio + "x), weights " +
          grouped(s.weights_bytes) + " B" +
-         (s.concurrent_branches ? ", image branches planned to run side by side" : "") +
+         (s.concurrent_branches ? ", DarkNets planned to run side by side" : "") +
          (s.text_encoder.empty() ? "" : ", text encoder " + s.text_encoder);
 }
 

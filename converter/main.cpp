@@ -37,7 +37,7 @@ int main(int argc, char** argv) {
       o.plan_only = true;
       continue;
     }
-    if (arg == "--sequential-plan") {  // smaller arena; the image branches then never run side by side
+    if (arg == "--sequential-plan") {  // smaller arena; the DarkNets then never run side by side
       o.sequential_plan = true;
       continue;
     }

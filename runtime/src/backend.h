@@ -23,8 +23,7 @@ struct BackendOptions {
   bool reference = false;               // scalar reference kernels instead of the packed ones
   kernels::ThreadPool* pool = nullptr;  // null: one thread (the caller's)
   bool cuda_tf32 = true;                // CUDA: TF32 tensor cores for GEMMs/convs (else FP32)
-  // CPU, >= 2 pool threads: run the two image branches (DarkNet + its fusion) side by side when
-  // the file's plan allows it
+  // CPU, >= 2 pool threads: run the two DarkNets side by side when the file's plan allows it
   // (branch_plan.h); off, or a plan that does not allow it, runs them one after the other.
   bool concurrent_branches = true;
 };
@@ -45,7 +44,7 @@ class Backend {
   virtual size_t converted_weight_bytes() const = 0;
   // Those allocations as (address, bytes), for mlock and pre-faulting.
   virtual std::vector<std::pair<void*, size_t>> owned_regions() const = 0;
-  // Whether run() executes the two image branches side by side.
+  // Whether run() executes the two DarkNet branches side by side.
   virtual bool concurrent_branches() const { return false; }
   // The device the ops run on (kCpu or kCuda; never kAuto).
   virtual Device device() const { return Device::kCpu; }

@@ -9,8 +9,8 @@
 
 namespace osmi::detail {
 
-BranchPlan find_concurrent_branches(const Model& model) {
-  BranchPlan none;
+BranchRanges find_concurrent_branches(const Model& model) {
+  BranchRanges none;
   const fb::Model& g = model.graph();
   const auto* ops = g.ops();
   const auto* tensors = g.tensors();
@@ -18,45 +18,25 @@ BranchPlan find_concurrent_branches(const Model& model) {
   const int n_ops = static_cast<int>(ops->size());
   const size_t n_t = tensors->size();
 
-  // Branch of each op (1, 2; 0 = neither) and of each tensor's producer.
-  std::vector<int> op_branch(static_cast<size_t>(n_ops), 0), made_by(n_t, 0);
-  int first = -1, last = -1;
+  int first[2] = {-1, -1}, last[2] = {-1, -1}, count[2] = {0, 0};
+  std::vector<uint8_t> reads(n_t, 0), writes(n_t, 0);  // bit b: touched by branch b
   for (int i = 0; i < n_ops; ++i) {
-    const fb::Op& op = *ops->Get(static_cast<uint32_t>(i));
-    int b = op.stage() == fb::Stage::DarknetImg ? 1 : op.stage() == fb::Stage::DarknetSeg ? 2 : 0;
-    if (!b && first >= 0 && last == -1 && op.inputs()) {  // inside the region: follow the data
-      int from = -1;
-      for (int32_t t : *op.inputs()) {
-        if (tensors->Get(static_cast<uint32_t>(t))->kind() == fb::TensorKind::Weight) continue;
-        const int m = made_by[static_cast<size_t>(t)];
-        from = from == -1 ? m : (from == m ? from : 0);
-      }
-      b = from > 0 ? from : 0;
-    }
-    if (b && last != -1) return none;  // a branch op after the region ended
-    if (b && first < 0) first = i;
-    if (!b && first >= 0 && last == -1) last = i - 1;
-    op_branch[static_cast<size_t>(i)] = b;
-    if (op.outputs())
-      for (int32_t t : *op.outputs()) made_by[static_cast<size_t>(t)] = b;
-  }
-  if (first < 0) return none;
-  if (last == -1) last = n_ops - 1;
-
-  std::vector<uint8_t> reads(n_t, 0), writes(n_t, 0);  // bit b-1: touched by branch b
-  BranchPlan out;
-  for (int i = first; i <= last; ++i) {
-    const int b = op_branch[static_cast<size_t>(i)];
-    out.ops[b - 1].push_back(i);
-    const fb::Op& op = *ops->Get(static_cast<uint32_t>(i));
-    const uint8_t bit = uint8_t(b);
+    const fb::Op& op = *ops->Get(i);
+    const int b = op.stage() == fb::Stage::DarknetImg ? 0 : op.stage() == fb::Stage::DarknetSeg ? 1 : -1;
+    if (b < 0) continue;
+    if (first[b] < 0) first[b] = i;
+    last[b] = i;
+    ++count[b];
+    const uint8_t bit = uint8_t(1u << b);
     if (op.inputs())
       for (int32_t t : *op.inputs()) reads[static_cast<size_t>(t)] |= bit;
     if (op.outputs())
       for (int32_t t : *op.outputs()) writes[static_cast<size_t>(t)] |= bit;
     if (op.scratch() >= 0) writes[static_cast<size_t>(op.scratch())] |= bit;
   }
-  if (out.ops[0].empty() || out.ops[1].empty()) return none;
+  for (int b = 0; b < 2; ++b)
+    if (count[b] == 0 || count[b] != last[b] - first[b] + 1) return none;
+  if (last[0] + 1 != first[1] && last[1] + 1 != first[0]) return none;
 
   // Byte ranges of the arena tensors each branch touches (shared read-only tensors left out:
   // both may read them at once, and neither writes them).
@@ -90,9 +70,9 @@ BranchPlan find_concurrent_branches(const Model& model) {
       for (const auto& r : s)
         if (r.first < b1 && b0 < r.second) return none;
   }
+  BranchRanges out;
   out.ok = true;
-  out.first = first;
-  out.last = last;
+  for (int b = 0; b < 2; ++b) out.first[b] = first[b], out.last[b] = last[b];
   return out;
 }
 

@@ -1,31 +1,26 @@
-// Whether the two image branches of a model may run side by side, one per thread.
+// Whether the two DarkNet branches of a model may run side by side, one per thread.
 //
-// The branches: the DarknetImg ops and the DarknetSeg ops, each followed by the ops that read
-// only its tensors (its SimpleFusion), up to the first op that belongs to neither (the same rule
-// as the converter's planner, converter/arena_planner.h). The converter plans the arena so that
-// they can run side by side (every buffer one branch touches is disjoint from every buffer the
-// other touches), but the runtime does not take that on trust: a file is untrusted input, and a
-// sequential plan (osmi-convert --sequential-plan, or an older file) lets the branches share
-// bytes. So the plan is checked here, from the file alone:
-//   * every op from the first DarkNet op to the end of the region is in one branch, and no
-//     DarkNet op comes after the region;
+// The converter plans the arena so that they can (arena_planner.h: every buffer one branch
+// touches is disjoint from every buffer the other touches), but the runtime does not take that
+// on trust: a file is untrusted input, and a sequential plan (osmi-convert --sequential-plan, or
+// an older file) lets the branches share bytes. So the ranges and the plan are checked here,
+// from the file alone:
+//   * the DarknetImg ops and the DarknetSeg ops are two adjacent, contiguous op ranges;
 //   * no arena tensor written by one branch (outputs, scratch) is read or written by the other;
 //   * no byte of an arena tensor one branch touches lies in an arena tensor the other touches,
-//     and tensors both only read meet no byte either branch touches.
+//     except tensors both only read (their bytes are then written by neither).
 // Anything else runs sequentially, which is always correct.
 #pragma once
-#include <vector>
-
 #include "osmi/model.h"
 
 namespace osmi::detail {
 
-struct BranchPlan {
+struct BranchRanges {
   bool ok = false;
-  int first = 0, last = 0;   // the region: op indices [first, last]
-  std::vector<int> ops[2];   // each branch's ops, in file order (their union is the region)
+  int first[2] = {0, 0};  // op index ranges [first, last] of DarknetImg and DarknetSeg
+  int last[2] = {0, 0};
 };
 
-BranchPlan find_concurrent_branches(const Model& model);
+BranchRanges find_concurrent_branches(const Model& model);
 
 }  // namespace osmi::detail

@@ -240,8 +240,8 @@ class CpuBackend final : public Backend {
   unsigned char* arena_ = nullptr;
   ThreadPool* pool_ = nullptr;
   int threads_ = 1;       // threads the current op is bound for
-  BranchPlan branches_;   // ok: the two image branches run side by side, one thread each
-  double branch_stage_ms_[2][kNumStages] = {};  // per branch thread (no shared writes)
+  BranchRanges branches_; // ok: the two DarkNets run side by side, one thread each
+  double branch_ms_[2] = {0, 0};
   std::vector<Step> steps_;
   std::map<std::pair<int, Layout>, Floats> converted_;
   size_t extra_need_ = 0;
@@ -545,16 +545,17 @@ Status CpuBackend::prepare(const Model& model, unsigned char* arena, const Backe
   const auto* ops = model.graph().ops();
   if (!ops) return Status::Ok();
   for (const fb::Op* op : *ops) OSMI_RETURN_IF_ERROR(convert_weights(*op, options.reference));
-  branches_ = BranchPlan{};
+  branches_ = BranchRanges{};
   if (pool_ && pool_->threads() >= 2 && options.concurrent_branches)
     branches_ = find_concurrent_branches(model);
   OSMI_RETURN_IF_ERROR(bind_all(options));
   if (branches_.ok) {
     // A branch op that needs the shared session buffer cannot run beside the other branch.
     bool shared = false;
-    for (int i = branches_.first; i <= branches_.last; ++i) shared |= steps_[static_cast<size_t>(i)].extra_scratch;
+    for (int b = 0; b < 2; ++b)
+      for (int i = branches_.first[b]; i <= branches_.last[b]; ++i) shared |= steps_[i].extra_scratch;
     if (shared) {
-      branches_ = BranchPlan{};
+      branches_ = BranchRanges{};
       OSMI_RETURN_IF_ERROR(bind_all(options));
     }
   }
@@ -580,7 +581,8 @@ Status CpuBackend::bind_all(const BackendOptions& options) {
   steps_.reserve(ops->size());
   const int pool_threads = pool_ ? pool_->threads() : 1;
   for (int i = 0; i < static_cast<int>(ops->size()); ++i) {
-    const bool in_branch = branches_.ok && i >= branches_.first && i <= branches_.last;
+    const bool in_branch = branches_.ok && ((i >= branches_.first[0] && i <= branches_.last[0]) ||
+                                            (i >= branches_.first[1] && i <= branches_.last[1]));
     threads_ = in_branch ? 1 : pool_threads;
     const fb::Op& op = *ops->Get(static_cast<uint32_t>(i));
     steps_.push_back(options.reference ? bind_reference(op) : bind(op));
@@ -589,23 +591,13 @@ Status CpuBackend::bind_all(const BackendOptions& options) {
   return Status::Ok();
 }
 
-// One branch's ops on the calling thread, kernels single-threaded (no pool); its stage times
-// go to this branch's own row.
+// One branch's ops on the calling thread, kernels single-threaded (no pool).
 void CpuBackend::run_branch(int b, RunStats* stats) {
   using Clock = std::chrono::steady_clock;
-  double* ms = branch_stage_ms_[b];
-  if (stats)
-    for (int st = 0; st < kNumStages; ++st) ms[st] = 0;
-  Clock::time_point t = stats ? Clock::now() : Clock::time_point{};
-  for (int i : branches_.ops[b]) {
-    const Step& s = steps_[static_cast<size_t>(i)];
-    std::visit([](const auto& a) { execute(a, nullptr); }, s.args);
-    if (stats) {
-      const Clock::time_point now = Clock::now();
-      ms[s.stage] += std::chrono::duration<double, std::milli>(now - t).count();
-      t = now;
-    }
-  }
+  const Clock::time_point t0 = Clock::now();
+  for (int i = branches_.first[b]; i <= branches_.last[b]; ++i)
+    std::visit([](const auto& a) { execute(a, nullptr); }, steps_[static_cast<size_t>(i)].args);
+  if (stats) branch_ms_[b] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
 Status CpuBackend::run(RunStats* stats) {
@@ -616,11 +608,11 @@ Status CpuBackend::run(RunStats* stats) {
   const Clock::time_point start = Clock::now();
   Clock::time_point t = start;
   const int n = static_cast<int>(steps_.size());
-  const int region_first = branches_.ok ? branches_.first : n;
-  const int region_last = branches_.ok ? branches_.last : n;
+  const int region_first = branches_.ok ? std::min(branches_.first[0], branches_.first[1]) : n;
+  const int region_last = branches_.ok ? std::max(branches_.last[0], branches_.last[1]) : n;
   for (int i = 0; i < n; ++i) {
     if (i == region_first) {
-      // The two image branches side by side: pool task b runs branch b on its own thread. Their
+      // The two DarkNets side by side: pool task b runs branch b on its own thread. Their
       // results are the sequential ones bit for bit (each kernel's result does not depend on
       // its thread count), and the plan was checked to keep their bytes apart.
       struct Ctx { CpuBackend* self; RunStats* stats; } ctx{this, stats};
@@ -629,10 +621,8 @@ Status CpuBackend::run(RunStats* stats) {
         x->self->run_branch(b, x->stats);
       }, &ctx);
       if (stats) {
-        // Each stage gets its ops' times from the thread that ran them; the branches overlap,
-        // so the stages sum past the total.
-        for (int b = 0; b < 2; ++b)
-          for (int st = 0; st < kNumStages; ++st) stats->stage_ms[st] += branch_stage_ms_[b][st];
+        // Each DarkNet stage gets its own thread's time; they overlap, so stages sum past total.
+        for (int b = 0; b < 2; ++b) stats->stage_ms[steps_[static_cast<size_t>(branches_.first[b])].stage] += branch_ms_[b];
         t = Clock::now();
       }
       i = region_last;

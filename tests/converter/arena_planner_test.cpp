@@ -77,7 +77,7 @@ TEST(ArenaPlanner, RandomizedLifetimesAreOverlapFree) {
   }
 }
 
-// Branch tags (the two image branches, run side by side): a branch-1 and a branch-2 buffer never share
+// Branch tags (the two DarkNets, run side by side): a branch-1 and a branch-2 buffer never share
 // a byte whatever their op indices; checked here directly, not through check_plan.
 TEST(ArenaPlanner, BranchBuffersNeverShareBytes) {
   std::mt19937 rng(777);
@@ -112,7 +112,7 @@ TEST(ArenaPlanner, BranchBuffersNeverShareBytes) {
   EXPECT_TRUE(check_plan(untagged, shared).ok());
 }
 
-// The real graphs: each DarkNet's and its SimpleFusion's tensors get its branch; a sequential
+// The real graphs: each DarkNet's tensors get its branch, and nothing else does; a sequential
 // plan has no tags and a smaller (or equal) arena.
 TEST(ArenaPlanner, DarknetsAreTaggedAsConcurrentBranches) {
   for (const char* name : {"tiny", "demo", "paper"}) {
@@ -123,14 +123,8 @@ TEST(ArenaPlanner, DarknetsAreTaggedAsConcurrentBranches) {
     std::vector<int> branch_of(g.tensors.size(), -1);
     for (size_t i = 0; i < gl.tensor_ids.size(); ++i) branch_of[gl.tensor_ids[i]] = gl.lifetimes[i].branch;
     int tagged[3] = {0, 0, 0};
-    ASSERT_EQ(gl.op_branch.size(), g.ops.size());
-    for (size_t i = 0; i < g.ops.size(); ++i) {
-      const graph::Op& op = g.ops[i];
-      // Each DarkNet with its own SimpleFusion; everything from sbae.v_mix on is in neither.
-      const bool img = op.stage == graph::Stage::DarknetImg || op.name.rfind("sbae.fusion_img.", 0) == 0;
-      const bool seg = op.stage == graph::Stage::DarknetSeg || op.name.rfind("sbae.fusion_seg.", 0) == 0;
-      const int want = img ? 1 : seg ? 2 : 0;
-      EXPECT_EQ(gl.op_branch[i], want) << name << " " << op.name;
+    for (const graph::Op& op : g.ops) {
+      const int want = op.stage == graph::Stage::DarknetImg ? 1 : op.stage == graph::Stage::DarknetSeg ? 2 : 0;
       std::vector<int> ts = op.outputs;
       if (op.scratch >= 0) ts.push_back(op.scratch);
       for (int t : ts) {

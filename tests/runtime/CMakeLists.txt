@@ -40,5 +40,4 @@ gtest_discover_tests(osmi_runtime_no_alloc_tests TEST_PREFIX "runtime.")
 # concurrent_branches_test: the two DarkNets side by side vs sequential, and the plans that forbid it.
 add_executable(osmi_runtime_optimized_tests optimized_backend_test.cpp concurrent_branches_test.cpp)
 target_link_libraries(osmi_runtime_optimized_tests PRIVATE osmi_test_graph_builder GTest::gtest GTest::gtest_main)
-target_include_directories(osmi_runtime_optimized_tests PRIVATE ${PROJECT_SOURCE_DIR}/runtime/src)
 gtest_discover_tests(osmi_runtime_optimized_tests TEST_PREFIX "runtime.")

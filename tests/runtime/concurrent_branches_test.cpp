@@ -1,6 +1,6 @@
-// Concurrent image branches (runtime/src/branch_plan.h): with >= 2 threads the DarknetImg and
-// DarknetSeg ops, each with the later ops that read only its tensors (its fusion), run side by
-// side, one thread each, only when the file's plan keeps their bytes apart. Checked here: the outputs equal the sequential run's bit for bit (each kernel's
+// Concurrent DarkNet branches (runtime/src/branch_plan.h): with >= 2 threads the DarknetImg and
+// DarknetSeg op ranges run side by side, one thread each, only when the file's plan keeps their
+// bytes apart. Checked here: the outputs equal the sequential run's bit for bit (each kernel's
 // result does not depend on its thread count, so there is no tolerance), the DarkNet stage
 // times are both reported, and every file the check must refuse runs sequentially and still
 // gives the same outputs: branches sharing bytes (a valid sequential plan), a branch reading
@@ -13,7 +13,6 @@
 #include <string>
 #include <vector>
 
-#include "branch_plan.h"  // runtime/src: the check itself
 #include "graph_builder.h"
 #include "osmi/session.h"
 
@@ -22,8 +21,8 @@ namespace {
 
 enum class Variant { kApart, kSharedBytes, kDependency, kOpBetween };
 
-// Two small "DarkNets" (3x3, 3x3 s2 with a residual, 1x1), a per-branch fusion conv after both,
-// their outputs concatenated by a Fusion-stage op and convolved once more.
+// Two small "DarkNets" (3x3, 3x3 s2 with a residual, 1x1), their outputs concatenated by a
+// Fusion-stage op and convolved once more.
 GraphBuilder two_branches(Variant v) {
   GraphBuilder g(7);
   int out[2];
@@ -43,17 +42,10 @@ GraphBuilder two_branches(Variant v) {
     g.ops.back().stage = stage;
     out[b] = g.conv2d(p + ".c3", c2, 12, 1, 1, fb::Activation::LeakyReLU);
     g.ops.back().stage = stage;
-    if (v == Variant::kOpBetween && b == 0) {  // reads neither branch: ends the region early
-      const int aux = g.input("aux", {4, 3});
-      const int between = g.sigmoid("between", aux);
+    if (v == Variant::kOpBetween && b == 0) {
+      const int between = g.sigmoid("between", out[0]);
       g.mark_output(between);
     }
-  }
-  // Each branch's own fusion op after both DarkNets (as the real graph orders SimpleFusion):
-  // it reads only its branch's tensors, so it runs on that branch's thread.
-  for (int b = 0; b < 2; ++b) {
-    out[b] = g.conv2d(std::string(names[b]) + ".fuse", out[b], 12, 3, 1, fb::Activation::LeakyReLU);
-    g.ops.back().stage = fb::Stage::Fusion;
   }
   const int cat = g.concat("fuse.cat", {out[0], out[1]}, 0);
   g.ops.back().stage = fb::Stage::Fusion;
@@ -123,25 +115,6 @@ TEST(ConcurrentBranches, SideBySideEqualsSequentialBitForBit) {
     EXPECT_GT(on.stats.stage_ms[static_cast<int>(fb::Stage::Fusion)], 0.0);
     EXPECT_GT(on.stats.total_ms, 0.0);
   }
-}
-
-// The branches the runtime finds: each DarkNet's 4 convs plus its fusion conv, in file order;
-// the region ends before the concat that reads both.
-TEST(ConcurrentBranches, EachBranchTakesItsFusionOps) {
-  GraphBuilder g = two_branches(Variant::kApart);
-  LoadedImage li = load_image(g.finish());
-  ASSERT_TRUE(li.status.ok()) << li.status.message();
-  const detail::BranchPlan p = detail::find_concurrent_branches(*li.model);
-  ASSERT_TRUE(p.ok);
-  auto names = [&](int b) {
-    std::vector<std::string> v;
-    for (int i : p.ops[b]) v.push_back(g.ops[static_cast<size_t>(i)].name);
-    return v;
-  };
-  EXPECT_EQ(names(0), (std::vector<std::string>{"img.c1", "img.r", "img.c2", "img.c3", "img.fuse"}));
-  EXPECT_EQ(names(1), (std::vector<std::string>{"seg.c1", "seg.r", "seg.c2", "seg.c3", "seg.fuse"}));
-  EXPECT_EQ(p.first, 0);
-  EXPECT_EQ(g.ops[static_cast<size_t>(p.last + 1)].name, "fuse.cat");
 }
 
 TEST(ConcurrentBranches, PlansThatDoNotAllowItRunSequentially) {

@@ -29,7 +29,7 @@ with tempfile.TemporaryDirectory() as d:
     assert j["concurrent_branches"] is False, j  # one thread
     j = bench("--threads", "2", "--pin")
     assert j["threads"] == 2 and j["pinned_workers"] is True, j
-    # osmi-convert's default plan lets a 2-thread session run the two image branches side by side...
+    # osmi-convert's default plan lets a 2-thread session run the two DarkNets side by side...
     assert j["concurrent_branches"] is True, j
     # ...and --sequential-plan does not (a smaller arena, checked by the runtime itself).
     seq = os.path.join(d, "tiny_seq.osmi")

@@ -66,8 +66,8 @@ struct SessionOptions {
   // A run over its budget returns kDeadlineExceeded ("deadline missed"; the numbers are in
   // RunStats) instead of only clearing RunStats::deadline_met. Outputs are still written.
   bool deadline_is_error = false;
-  // CPU, threads >= 2: run the image and the segmentation branch (each DarkNet with its
-  // SimpleFusion) side by side, one thread each, when the model file's arena plan keeps their buffers apart (osmi-convert's default
+  // CPU, threads >= 2: run the image and the segmentation DarkNet side by side, one thread
+  // each, when the model file's arena plan keeps their buffers apart (osmi-convert's default
   // plan; checked at create, see concurrent_branches()). Outputs are identical either way; the
   // other ops still use every thread.
   bool concurrent_branches = true;
@@ -78,8 +78,7 @@ struct RunOptions {
 };
 
 // Per-stage wall times of one run, in milliseconds, indexed by fb::Stage. With concurrent
-// branches the two branches' stages (DarkNets, fusion) overlap in time, so the stages can sum to
-// more than total_ms.
+// branches the two DarkNet stages overlap in time, so the stages can sum to more than total_ms.
 inline constexpr int kNumStages = 7;
 struct RunStats {
   double total_ms = 0;
@@ -118,7 +117,7 @@ class Session {
   size_t converted_weight_bytes() const;
   int threads() const;
   bool reference_kernels() const;
-  // Whether run() executes the two image branches side by side (SessionOptions::concurrent_branches,
+  // Whether run() executes the two DarkNets side by side (SessionOptions::concurrent_branches,
   // >= 2 threads, the CPU backend, and a plan that keeps their bytes apart).
   bool concurrent_branches() const;
   const WarmupStats& warmup_stats() const;
