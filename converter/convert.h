@@ -21,7 +21,7 @@ struct ConvertOptions {
   bool plan_only = false;
   // Arena plan for sequential execution only: the two DarkNets may share bytes, so the runtime
   // runs them one after the other (smaller arena: 71 vs 118 MB for the paper config). Default:
-  // their buffers are kept apart so that a session with >= 2 threads runs them side by side.
+  // their buffers are kept apart so that a session with 2 threads runs them side by side.
   bool sequential_plan = false;
 };
 

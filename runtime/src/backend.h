@@ -23,7 +23,7 @@ struct BackendOptions {
   bool reference = false;               // scalar reference kernels instead of the packed ones
   kernels::ThreadPool* pool = nullptr;  // null: one thread (the caller's)
   bool cuda_tf32 = true;                // CUDA: TF32 tensor cores for GEMMs/convs (else FP32)
-  // CPU, >= 2 pool threads: run the two DarkNets side by side when the file's plan allows it
+  // CPU, 2 pool threads: run the two DarkNets side by side when the file's plan allows it
   // (branch_plan.h); off, or a plan that does not allow it, runs them one after the other.
   bool concurrent_branches = true;
 };

@@ -546,7 +546,10 @@ Status CpuBackend::prepare(const Model& model, unsigned char* arena, const Backe
   if (!ops) return Status::Ok();
   for (const fb::Op* op : *ops) OSMI_RETURN_IF_ERROR(convert_weights(*op, options.reference));
   branches_ = BranchRanges{};
-  if (pool_ && pool_->threads() >= 2 && options.concurrent_branches)
+  // Exactly two threads: each DarkNet gets one. With more, a branch would still run on one thread
+  // and leave the others idle, which is slower than both on all threads (a 3-thread conv scales
+  // ~2.6x); splitting the pool between the branches is not done.
+  if (pool_ && pool_->threads() == 2 && options.concurrent_branches)
     branches_ = find_concurrent_branches(model);
   OSMI_RETURN_IF_ERROR(bind_all(options));
   if (branches_.ok) {

@@ -4,7 +4,7 @@
 // result does not depend on its thread count, so there is no tolerance), the DarkNet stage
 // times are both reported, and every file the check must refuse runs sequentially and still
 // gives the same outputs: branches sharing bytes (a valid sequential plan), a branch reading
-// the other's tensor, branches with an op between them, one thread, the option turned off.
+// the other's tensor, branches with an op between them, one or three threads, the option off.
 // In the tsan preset, so the side-by-side run is also race-checked.
 #include <gtest/gtest.h>
 
@@ -105,7 +105,10 @@ TEST(ConcurrentBranches, SideBySideEqualsSequentialBitForBit) {
   EXPECT_FALSE(one.concurrent) << "one thread has no second thread to run a branch on";
   const Result off = run(*li.model, g, 2, false);
   EXPECT_FALSE(off.concurrent) << "SessionOptions::concurrent_branches = false";
-  for (int threads : {2, 3}) {
+  const Result three = run(*li.model, g, 3);
+  EXPECT_FALSE(three.concurrent) << "3 threads: both DarkNets on all threads, one after the other";
+  EXPECT_EQ(three.out, one.out);
+  for (int threads : {2}) {
     const Result on = run(*li.model, g, threads);
     EXPECT_TRUE(on.concurrent) << threads << " threads";
     EXPECT_EQ(on.out, one.out) << threads << " threads";

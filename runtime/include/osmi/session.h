@@ -66,8 +66,8 @@ struct SessionOptions {
   // A run over its budget returns kDeadlineExceeded ("deadline missed"; the numbers are in
   // RunStats) instead of only clearing RunStats::deadline_met. Outputs are still written.
   bool deadline_is_error = false;
-  // CPU, threads >= 2: run the image and the segmentation DarkNet side by side, one thread
-  // each, when the model file's arena plan keeps their buffers apart (osmi-convert's default
+  // CPU, threads == 2: run the image and the segmentation DarkNet side by side, one thread
+  // each (with more threads they run one after the other on all of them), when the model file's arena plan keeps their buffers apart (osmi-convert's default
   // plan; checked at create, see concurrent_branches()). Outputs are identical either way; the
   // other ops still use every thread.
   bool concurrent_branches = true;
@@ -118,7 +118,7 @@ class Session {
   int threads() const;
   bool reference_kernels() const;
   // Whether run() executes the two DarkNets side by side (SessionOptions::concurrent_branches,
-  // >= 2 threads, the CPU backend, and a plan that keeps their bytes apart).
+  // exactly 2 threads, the CPU backend, and a plan that keeps their bytes apart).
   bool concurrent_branches() const;
   const WarmupStats& warmup_stats() const;
   Device device() const;                   // the backend's device: kCpu or kCuda
