@@ -140,10 +140,9 @@ GraphLifetimes graph_lifetimes(const graph::Graph& g, bool concurrent_branches) 
   bool branches = concurrent_branches && count[1] > 0 && count[2] > 0 &&
                   count[1] == hi[1] - lo[1] + 1 && count[2] == hi[2] - lo[2] + 1 &&
                   (hi[1] + 1 == lo[2] || hi[2] + 1 == lo[1]);
+  // Neither branch may touch what the other writes (nor may both write one tensor).
   for (int t = 0; branches && t < n; ++t)
-    if (writes[t] && ((reads[t] | writes[t]) & ~writes[t])) branches = false;  // one writes, other reads
-  for (int t = 0; branches && t < n; ++t)
-    if (writes[t] == 3) branches = false;
+    if (writes[t] && (((reads[t] | writes[t]) & ~writes[t]) || writes[t] == 3)) branches = false;
   const int region_lo = std::min(lo[1], lo[2]), region_hi = std::max(hi[1], hi[2]);
 
   GraphLifetimes out;

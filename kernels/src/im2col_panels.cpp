@@ -14,7 +14,7 @@
 namespace osmi::kernels::detail {
 namespace {
 
-constexpr int kPanel = 16;
+constexpr int kPanel = kIm2colPanel;
 
 // 16 floats, a compile-time size the compiler turns into a few vector moves (a variable-size
 // memcpy is a library call that costs about as much as the copy itself at this size).
@@ -43,7 +43,7 @@ inline int gather_even(const float* src, int len, int avail, float* dst) {
 struct Segment {
   int lane0, len, oy, ox0;
 };
-constexpr int kMaxPanels = kIm2colMaxPixels / kPanel + 2;
+constexpr int kMaxPanels = kIm2colMaxPanels;
 
 }  // namespace
 
@@ -89,22 +89,12 @@ void im2col_panels_baseline(const Im2colSrc& j, int p0, int count, int kk0, int 
       l += len;
     }
   }
-  // Input span the next pixel block reads from each channel, prefetched into L2 on the
-  // channel's first tap (same reason as the 1x1 case; capped so a tall block cannot flood L2).
-  size_t pf_begin = 0, pf_lines = 0;
-  if (p0 + j.next_block < j.npix) {
-    const int q0 = p0 + j.next_block, q1 = std::min(j.npix, q0 + j.next_block) - 1;
-    const int iy0 = std::max(0, (q0 / j.ow) * s.stride - pad);
-    const int iy1 = std::min(s.h - 1, (q1 / j.ow) * s.stride - pad + s.k - 1);
-    pf_begin = static_cast<size_t>(iy0) * s.w;
-    const size_t pf_end = static_cast<size_t>(iy1 + 1) * s.w;
-    pf_lines = std::min<size_t>(128, (pf_end - pf_begin + 15) / 16);
-  }
+  const Im2colPrefetch pf = im2col_next_block_span(s, p0);
   for (int r = 0; r < kc; ++r) {
     const int kk = kk0 + r, ci = kk / taps, ky = (kk % taps) / s.k, kx = kk % s.k;
     const float* xc = j.x + static_cast<size_t>(ci) * plane;
     if (kk % taps == 0)
-      for (size_t l = 0; l < pf_lines; ++l) __builtin_prefetch(xc + pf_begin + l * 16, 0, 2);
+      for (size_t l = 0; l < pf.lines; ++l) __builtin_prefetch(xc + pf.begin + l * 16, 0, 2);
     for (int q = 0; q < panels; ++q) {
       float* d = dst + q * panel_stride + r * kPanel;
       const int lanes = std::min(kPanel, count - q * kPanel);

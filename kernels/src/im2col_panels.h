@@ -11,6 +11,9 @@
 //                           no per-element branches; 1x1, and k ≤ kIm2colMaxK at stride 1 or 2
 //                           (every DarkNet/fusion conv). Other shapes go to the baseline.
 #pragma once
+#include <algorithm>
+#include <cstddef>
+
 #include "osmi/kernels/dispatch.h"
 
 namespace osmi::kernels::detail {
@@ -25,6 +28,27 @@ struct Im2colSrc {
 
 inline constexpr int kIm2colMaxK = 7;
 inline constexpr int kIm2colMaxPixels = 384;  // largest pixel block (count) a caller passes
+inline constexpr int kIm2colPanel = 16;        // pixels per panel
+inline constexpr int kIm2colMaxPanels = kIm2colMaxPixels / kIm2colPanel + 2;
+
+// Input span the next pixel block (s.next_block pixels from p0 + s.next_block) reads from each
+// channel: every variant prefetches it into L2 on the channel's first tap, because each channel
+// row of a block is a separate short stream, too many for the hardware prefetchers. Lines of 16
+// floats from `begin`, capped at 128 so a tall block cannot flood L2; none after the last block.
+struct Im2colPrefetch {
+  std::size_t begin = 0, lines = 0;
+};
+inline Im2colPrefetch im2col_next_block_span(const Im2colSrc& s, int p0) {
+  Im2colPrefetch pf;
+  if (p0 + s.next_block >= s.npix) return pf;
+  const int pad = s.k / 2;
+  const int q0 = p0 + s.next_block, q1 = std::min(s.npix, q0 + s.next_block) - 1;
+  const int iy0 = std::max(0, (q0 / s.ow) * s.stride - pad);
+  const int iy1 = std::min(s.h - 1, (q1 / s.ow) * s.stride - pad + s.k - 1);
+  pf.begin = static_cast<std::size_t>(iy0) * s.w;
+  pf.lines = std::min<std::size_t>(128, (static_cast<std::size_t>(iy1 + 1) * s.w - pf.begin + 15) / 16);
+  return pf;
+}
 
 using Im2colFn = void (*)(const Im2colSrc& s, int p0, int count, int kk0, int kc, float* dst);
 

@@ -22,8 +22,8 @@ namespace osmi::kernels::detail {
 
 namespace im2col_impl {
 
-constexpr int kPanel = 16;
-constexpr int kMaxPanels = kIm2colMaxPixels / kPanel + 2;
+constexpr int kPanel = kIm2colPanel;
+constexpr int kMaxPanels = kIm2colMaxPanels;
 
 // One run of panel lanes inside one output row, with its source masks per kernel column kx:
 // lane l of the panel row reads row[base + kx + S·l] (S = stride), valid where the mask says.
@@ -33,7 +33,8 @@ struct Run {
   uint32_t mask[kIm2colMaxK];
 };
 
-// Runs of each panel (panel q: runs[first[q] .. first[q + 1])); returns false if they do not fit.
+// Runs of each panel (panel q: runs[first[q] .. first[q + 1])); returns their count, or -1 if
+// they do not fit in max_runs.
 template <int S>
 int build_runs(const Im2colSrc& s, int p0, int count, Run* runs, int* first, int max_runs) {
   const int pad = s.k / 2, panels = (count + kPanel - 1) / kPanel;
@@ -61,24 +62,6 @@ int build_runs(const Im2colSrc& s, int p0, int count, Run* runs, int* first, int
   }
   first[panels] = n;
   return n;
-}
-
-// Input span the next pixel block reads, prefetched into L2 once per channel (the baseline's
-// rule: each channel row of the block is a separate short stream, too many for the hardware
-// prefetchers). Lines counted from `begin`, at most 128.
-struct Prefetch {
-  size_t begin = 0, lines = 0;
-};
-inline Prefetch next_block_span(const Im2colSrc& s, int p0) {
-  Prefetch pf;
-  if (p0 + s.next_block >= s.npix) return pf;
-  const int pad = s.k / 2;
-  const int q0 = p0 + s.next_block, q1 = std::min(s.npix, q0 + s.next_block) - 1;
-  const int iy0 = std::max(0, (q0 / s.ow) * s.stride - pad);
-  const int iy1 = std::min(s.h - 1, (q1 / s.ow) * s.stride - pad + s.k - 1);
-  pf.begin = static_cast<size_t>(iy0) * s.w;
-  pf.lines = std::min<size_t>(128, (static_cast<size_t>(iy1 + 1) * s.w - pf.begin + 15) / 16);
-  return pf;
 }
 
 template <class R>
@@ -111,7 +94,7 @@ void spatial(const Im2colSrc& s, int p0, int count, int kk0, int kc, float* dst)
   const int pad = s.k / 2, taps = s.k * s.k, panels = (count + kPanel - 1) / kPanel;
   const size_t plane = static_cast<size_t>(s.h) * s.w;
   const size_t panel_stride = static_cast<size_t>(kc) * kPanel;
-  const Prefetch pf = next_block_span(s, p0);
+  const Im2colPrefetch pf = im2col_next_block_span(s, p0);
   int ci = kk0 / taps, ky = (kk0 % taps) / s.k, kx = kk0 % s.k;
   for (int r = 0; r < kc; ++r) {
     const float* xc = s.x + static_cast<size_t>(ci) * plane;

@@ -19,6 +19,9 @@ struct BranchRanges {
   bool ok = false;
   int first[2] = {0, 0};  // op index ranges [first, last] of DarknetImg and DarknetSeg
   int last[2] = {0, 0};
+  // The two ranges are adjacent: together they are the ops [region_first(), region_last()].
+  int region_first() const { return first[0] < first[1] ? first[0] : first[1]; }
+  int region_last() const { return last[0] > last[1] ? last[0] : last[1]; }
 };
 
 BranchRanges find_concurrent_branches(const Model& model);

@@ -555,8 +555,8 @@ Status CpuBackend::prepare(const Model& model, unsigned char* arena, const Backe
   if (branches_.ok) {
     // A branch op that needs the shared session buffer cannot run beside the other branch.
     bool shared = false;
-    for (int b = 0; b < 2; ++b)
-      for (int i = branches_.first[b]; i <= branches_.last[b]; ++i) shared |= steps_[i].extra_scratch;
+    for (int i = branches_.region_first(); i <= branches_.region_last(); ++i)
+      shared |= steps_[static_cast<size_t>(i)].extra_scratch;
     if (shared) {
       branches_ = BranchRanges{};
       OSMI_RETURN_IF_ERROR(bind_all(options));
@@ -584,8 +584,7 @@ Status CpuBackend::bind_all(const BackendOptions& options) {
   steps_.reserve(ops->size());
   const int pool_threads = pool_ ? pool_->threads() : 1;
   for (int i = 0; i < static_cast<int>(ops->size()); ++i) {
-    const bool in_branch = branches_.ok && ((i >= branches_.first[0] && i <= branches_.last[0]) ||
-                                            (i >= branches_.first[1] && i <= branches_.last[1]));
+    const bool in_branch = branches_.ok && i >= branches_.region_first() && i <= branches_.region_last();
     threads_ = in_branch ? 1 : pool_threads;
     const fb::Op& op = *ops->Get(static_cast<uint32_t>(i));
     steps_.push_back(options.reference ? bind_reference(op) : bind(op));
@@ -611,8 +610,8 @@ Status CpuBackend::run(RunStats* stats) {
   const Clock::time_point start = Clock::now();
   Clock::time_point t = start;
   const int n = static_cast<int>(steps_.size());
-  const int region_first = branches_.ok ? std::min(branches_.first[0], branches_.first[1]) : n;
-  const int region_last = branches_.ok ? std::max(branches_.last[0], branches_.last[1]) : n;
+  const int region_first = branches_.ok ? branches_.region_first() : n;
+  const int region_last = branches_.ok ? branches_.region_last() : n;
   for (int i = 0; i < n; ++i) {
     if (i == region_first) {
       // The two DarkNets side by side: pool task b runs branch b on its own thread. Their

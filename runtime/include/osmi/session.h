@@ -67,9 +67,9 @@ struct SessionOptions {
   // RunStats) instead of only clearing RunStats::deadline_met. Outputs are still written.
   bool deadline_is_error = false;
   // CPU, threads == 2: run the image and the segmentation DarkNet side by side, one thread
-  // each (with more threads they run one after the other on all of them), when the model file's arena plan keeps their buffers apart (osmi-convert's default
-  // plan; checked at create, see concurrent_branches()). Outputs are identical either way; the
-  // other ops still use every thread.
+  // each, when the model file's arena plan keeps their buffers apart (osmi-convert's default
+  // plan; checked at create, see concurrent_branches()). With more threads they run one after
+  // the other on all of them. Outputs are identical either way; the other ops use every thread.
   bool concurrent_branches = true;
 };
 
