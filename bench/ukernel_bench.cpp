@@ -51,6 +51,8 @@ void bm_place(benchmark::State& st, k::Isa isa, Place place) {
   g.epilogue = false;
   g.act = k::Act::None;
   g.ldc = c_strided ? size_t(kN) : size_t(cols);
+  g.pf = nullptr;
+  g.pf_lines = 0;
   const d::UkFn fn = t.fn[t.np_max - 1][mr];
   double flops = 0;
   for (auto _ : st) {

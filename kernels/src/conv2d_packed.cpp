@@ -69,6 +69,7 @@ struct ConvJob {
   int co_tiles, co_blocks;
   detail::Im2colSrc src;
   detail::Im2colFn im2col;  // the active ISA's variant
+  bool prefetch_every_block;  // a chunk's weights outgrow L2: later pixel blocks meet them cold too
 };
 
 void conv_chunk(const ConvJob& j, int chunk, int thread) {
@@ -110,17 +111,24 @@ void conv_chunk(const ConvJob& j, int chunk, int thread) {
         for (int ct = cb0; ct < cb1; ++ct) {
           // The first pixel tile meets each weight tile's K block (12 x kc floats, contiguous)
           // cold, from L3 or DRAM; later ones find it in L2. Pull the next tile's block into L2
-          // while this one computes, so that pass does not wait on memory once per tile.
-          if (pp == 0 && ct + 1 < cb1) {
-            const char* nw = reinterpret_cast<const char*>(
-                j.w + (static_cast<size_t>(ct + 1) * j.kdim + kk0) * kConvRowTile);
-            const size_t bytes = static_cast<size_t>(kc) * kConvRowTile * sizeof(float);
-            for (size_t off = 0; off < bytes; off += 64) __builtin_prefetch(nw + off, 0, 2);
-          }
-          for (int sub = 0; sub < kConvRowTile; sub += t.mr_max) {
+          // while this one computes, so that pass does not wait on memory once per tile: the
+          // kernels of this tile (kConvRowTile / mr of them) each spread a share through
+          // their k loops (issued back to back, the prefetches stalled: 5% of dn8's time).
+          // Weights that fit in L2 are cold only for a thread's first pixel block: blocks 0
+          // and 1 (the first chunks dealt at 1 and 2 threads) prefetch, later ones do not (the
+          // extra loop level cost the small early layers ~8% for lines already in L2).
+          const bool pf = pp == 0 && ct + 1 < cb1 && (j.prefetch_every_block || pbi < 2);
+          const float* nw = pf ? j.w + (static_cast<size_t>(ct + 1) * j.kdim + kk0) * kConvRowTile : nullptr;
+          const int pf_lines = (kc * kConvRowTile + 15) / 16;  // 64-byte lines of the next K block
+          const int subs = (kConvRowTile + t.mr_max - 1) / t.mr_max;
+          const int pf_share = (pf_lines + subs - 1) / subs;
+          for (int sub = 0, si = 0; sub < kConvRowTile; sub += t.mr_max, ++si) {
             const int co0 = ct * kConvRowTile + sub;
             if (co0 >= j.s.cout) break;
             const int mr = std::min(t.mr_max, j.s.cout - co0);
+            const int first = std::min(pf_lines, si * pf_share);
+            g.pf = pf ? nw + first * 16 : nullptr;
+            g.pf_lines = pf ? std::min(pf_lines, first + pf_share) - first : 0;
             g.a = j.w + (static_cast<size_t>(ct) * j.kdim + kk0) * kConvRowTile + sub;
             g.bias = j.bias ? j.bias + co0 : nullptr;
             g.c = j.y + co0 * npix + p;
@@ -167,13 +175,15 @@ void conv2d_packed(const Conv2dShape& s, const float* x, const float* packed_w, 
   const int threads = pool ? pool->threads() : 1;
   ConvJob j{&t, s, oh, ow, npix, kdim, x, packed_w, bias, residual, act, slope, y, scratch, 0,
             std::min(kConvKc, std::max(kdim, 1)), pixel_blocking(npix, threads),
-            (s.cout + kConvRowTile - 1) / kConvRowTile, 1, {}, detail::im2col_panels_for(t.isa)};
+            (s.cout + kConvRowTile - 1) / kConvRowTile, 1, {}, detail::im2col_panels_for(t.isa), false};
   j.src = {x, s.cin, s.h, s.w, s.k, s.stride, ow, npix, j.pb.nb};
   j.per_thread = static_cast<size_t>(j.pb.nb) * j.kc;
   if (threads > 1 && int64_t(npix) * s.cout * kdim >= (int64_t(1) << 15)) {
     const int want = 2 * threads;  // two chunks per thread absorb a slow or preempted core
     if (j.pb.blocks < want) j.co_blocks = std::min(j.co_tiles, (want + j.pb.blocks - 1) / j.pb.blocks);
   }
+  constexpr size_t kL2WeightBytes = size_t(1) << 20;  // of a 2 MiB L2, next to col and C blocks
+  j.prefetch_every_block = conv_weight_floats(s) * sizeof(float) / j.co_blocks > kL2WeightBytes;
   const int chunks = j.pb.blocks * j.co_blocks;
   auto body = [](void* c, int chunk, int thread) { conv_chunk(*static_cast<const ConvJob*>(c), chunk, thread); };
   if (!pool || chunks == 1) {

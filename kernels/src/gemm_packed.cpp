@@ -191,9 +191,18 @@ void gemm_chunk(const GemmJob& j, int chunk, int thread, float* pack) {
         for (int r0 = r_begin; r0 < r_end; r0 += t.mr_max) {
           const int mr = std::min(t.mr_max, r_end - r0);
           // Pull a share of the next W slice into L2 while this one is in use, so the first row
-          // tile of the next slice does not wait on L3/DRAM for each of its 32 KiB.
-          for (int e = std::min(next.lines, line + lines_per_call); line < e; ++line)
-            prefetch_l2(next.panel[line / next.lines_per_panel] + (line % next.lines_per_panel) * 16);
+          // tile of the next slice does not wait on L3/DRAM for each of its 32 KiB. The kernel
+          // spreads its share through its k loop; the part of a share that crosses into the
+          // next panel (once per slice) is issued here.
+          g.pf = nullptr;
+          g.pf_lines = 0;
+          if (const int e = std::min(next.lines, line + lines_per_call); line < e) {
+            const int lpp = next.lines_per_panel, q = line / lpp;
+            g.pf = next.panel[q] + (line % lpp) * 16;
+            g.pf_lines = std::min(e, (q + 1) * lpp) - line;
+            for (int l = line + g.pf_lines; l < e; ++l) prefetch_l2(next.panel[l / lpp] + (l % lpp) * 16);
+            line = e;
+          }
           g.a = direct ? j.x + static_cast<size_t>(r0) * j.ldx + kk0
                        : pack + kb * sub_block + static_cast<size_t>(r0 - r_begin) * g.kc;
           g.a_stride = static_cast<size_t>(mr);

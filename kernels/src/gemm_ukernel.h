@@ -38,7 +38,29 @@ struct UkArgs {
   size_t ldr;
   Act act;
   float slope;
+  // Software prefetch into L2 of pf_lines 64-byte lines from pf (nullable): the drivers' next
+  // weight slice. The x86 kernels spread the prefetches through the k loop, one every
+  // kc / pf_lines steps: issued back to back (as the drivers did) they filled the line-fill
+  // buffers and stalled for ~5% of a GEMM's time (perf). A hint only: results never change.
+  const float* pf;
+  int pf_lines;
 };
+
+// How the x86 kernels spread `lines` prefetches over kc steps: `lines` of them every `every`
+// steps, every >= 2 so the extra loop level costs at most one branch per two k steps.
+struct PrefetchPace {
+  int every;
+  int lines;
+};
+inline PrefetchPace prefetch_pace(int kc, int lines) {
+  if (lines <= 0 || kc <= 0) return {kc + 1, 0};
+  const int every = kc / lines >= 2 ? kc / lines : 2;
+  return {every, (lines * every + kc - 1) / kc};
+}
+
+inline void prefetch_lines_l2(const float* p, int lines) {
+  for (int i = 0; i < lines; ++i) __builtin_prefetch(p + 16 * i, 0, 2);
+}
 
 using UkFn = void (*)(const UkArgs&);
 
