@@ -134,8 +134,8 @@ TEST(GemmPacked, EveryIsaMatchesReferenceOnEdgeShapes) {
       // With scratch, K super-blocks of several K blocks: 300 rows x K 1100 is two super-blocks
       // and 400 rows x K 1300 three, so partial sums go through y between super-blocks.
       {300, 50, 1100, k::Act::LeakyReLU, true, true}, {400, 40, 1300, k::Act::ReLU, true, true},
-      // One super-block of four K blocks through the partial-sum buffer, a partial last
-      // column tile and the scalar sigmoid finish reading y after the buffered blocks.
+      // One super-block of four K blocks (partial sums in y, next slices prefetched by the
+      // kernel), a partial last column tile and the scalar sigmoid finish.
       {30, 45, 800, k::Act::Sigmoid, true, true},
   };
   for (k::Isa isa : runnable_isas()) {
