@@ -15,6 +15,7 @@ template <int MR, int NP>
 struct Avx512Kernel {
   static void run(const UkArgs& g) {
     __mmask16 mask[NP];
+#pragma GCC unroll 2
     for (int p = 0; p < NP; ++p) {
       const int rem = g.ncols - 16 * p;
       mask[p] = rem >= 16 ? __mmask16(0xFFFF) : rem <= 0 ? __mmask16(0) : __mmask16((1u << rem) - 1);
@@ -59,9 +60,11 @@ struct Avx512Kernel {
 #pragma GCC unroll 16
         for (int i = 0; i < MR; ++i) {
           const __m512 bi = _mm512_set1_ps(g.bias[i]);
+#pragma GCC unroll 2
           for (int p = 0; p < NP; ++p) acc[i][p] = _mm512_add_ps(acc[i][p], bi);
         }
       } else if (g.bias) {
+#pragma GCC unroll 2
         for (int p = 0; p < NP; ++p) {
           const __m512 bp = _mm512_maskz_loadu_ps(mask[p], g.bias + 16 * p);
 #pragma GCC unroll 16
@@ -73,12 +76,14 @@ struct Avx512Kernel {
         // x > 0 ? x : 0 exactly as the reference (NaN -> 0): zero-masking on the comparison.
 #pragma GCC unroll 16
         for (int i = 0; i < MR; ++i)
+#pragma GCC unroll 2
           for (int p = 0; p < NP; ++p)
             acc[i][p] = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(acc[i][p], zero, _CMP_GT_OQ), acc[i][p]);
       } else if (g.act == Act::LeakyReLU) {
         const __m512 slope = _mm512_set1_ps(g.slope);
 #pragma GCC unroll 16
         for (int i = 0; i < MR; ++i)
+#pragma GCC unroll 2
           for (int p = 0; p < NP; ++p) {
             const __mmask16 pos = _mm512_cmp_ps_mask(acc[i][p], zero, _CMP_GT_OQ);
             acc[i][p] = _mm512_mask_blend_ps(pos, _mm512_mul_ps(acc[i][p], slope), acc[i][p]);
@@ -87,6 +92,7 @@ struct Avx512Kernel {
       if (g.act == Act::Sigmoid) {
 #pragma GCC unroll 16
         for (int i = 0; i < MR; ++i)
+#pragma GCC unroll 2
           for (int p = 0; p < NP; ++p)
             _mm512_mask_storeu_ps(g.c + i * g.ldc + 16 * p, mask[p], acc[i][p]);
         finish_sigmoid_tile(g, MR);
@@ -95,6 +101,7 @@ struct Avx512Kernel {
       if (g.res) {
 #pragma GCC unroll 16
         for (int i = 0; i < MR; ++i)
+#pragma GCC unroll 2
           for (int p = 0; p < NP; ++p)
             acc[i][p] = _mm512_add_ps(acc[i][p],
                                       _mm512_maskz_loadu_ps(mask[p], g.res + i * g.ldr + 16 * p));

@@ -86,6 +86,8 @@ if(CMAKE_BUILD_TYPE MATCHES "^(Release|RelWithDebInfo)$" AND NOT CMAKE_CXX_FLAGS
     list(APPEND osmi_hot_loop_args --skip ScalarKernel --max-stores 2)  # 6x16 NEON: 29 of 32 q regs
   elseif(CMAKE_SYSTEM_PROCESSOR MATCHES "^arm")
     list(APPEND osmi_hot_loop_args --skip ScalarKernel --max-stores 4)  # 16 q registers
+  else()
+    list(APPEND osmi_hot_loop_args --whole-body Avx512Kernel<)  # 32 zmm: no spill anywhere
   endif()
   add_test(NAME kernels.hot_loops_keep_accumulators_in_registers
            COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/check_hot_loops.py

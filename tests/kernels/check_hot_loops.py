@@ -9,8 +9,14 @@ check existed. This test disassembles the kernels library and, for every micro-k
 `...Kernel<MR, NP>::run` and `neon_full<MR>` instantiations, plus any name given with --also),
 finds its innermost loop that contains an FMA and counts stack stores in it.
 
+With --whole-body SUBSTRING, the kernels whose names contain it must store no vector register to
+the stack anywhere, k loop or not. The AVX-512 kernels kept their k loops clean but copied all 24
+accumulators to the stack on entry and reloaded them for the epilogue (the epilogue's loops over
+the 16-column panels were not unrolled): with kc = 27 (DarkNet's first conv) that prologue and
+epilogue were most of each call.
+
     check_hot_loops.py LIBRARY.a [--objdump OBJDUMP] [--max-stores N] [--also SUBSTRING ...]
-                                 [--skip SUBSTRING ...]
+                                 [--skip SUBSTRING ...] [--whole-body SUBSTRING ...]
 
 Exit 0 when every selected k loop has at most N (default 0; NEON 6x16 uses 28 of 32 registers
 and may spill one or two, so its build passes --max-stores 2) stack stores; 1 otherwise, with one
@@ -61,6 +67,8 @@ def main():
     ap.add_argument("--max-stores", type=int, default=0)
     ap.add_argument("--also", nargs="*", default=[])
     ap.add_argument("--skip", nargs="*", default=[], help="names containing these are not checked")
+    ap.add_argument("--whole-body", nargs="*", default=[],
+                    help="kernels containing these may store no vector register to the stack at all")
     a = ap.parse_args()
     try:
         out = subprocess.run([a.objdump, "-d", "--no-show-raw-insn", "-C", a.library], capture_output=True,
@@ -86,6 +94,10 @@ def main():
         checked += 1
         if stores > a.max_stores:
             bad.append(f"{stores} stack stores in the k loop of {m.group(1)}")
+        if any(s in m.group(1) for s in a.whole_body):
+            body = sum(1 for l in chunk.splitlines() if any(p.search(l) for p in STACK_STORE))
+            if body:
+                bad.append(f"{body} vector stack stores in the body of {m.group(1)}")
     for line in bad:
         print(line)
     if checked == 0:
