@@ -28,21 +28,31 @@ inline void flash_pv(const float (*p)[KB], const float* alpha, bool first, int k
                      const float* v, int ldv, float* const* orow, int rows, int c0) {
   using V = typename T::V;
   V acc[MR][DV];
+#pragma GCC unroll 8
   for (int r = 0; r < MR; ++r)
+#pragma GCC unroll 8
     for (int c = 0; c < DV; ++c)
       acc[r][c] = first ? T::zero()
                         : T::mul(T::load(orow[r] + c0 + c * T::N), T::set1(alpha[r]));
   for (int j = 0; j < kn; ++j) {
     const float* vj = v + static_cast<size_t>(j) * ldv + c0;
     V vv[DV];
+#pragma GCC unroll 8
     for (int c = 0; c < DV; ++c) vv[c] = T::load(vj + c * T::N);
+#pragma GCC unroll 8
     for (int r = 0; r < MR; ++r) {
       const V pb = T::set1(p[r][j]);
+#pragma GCC unroll 8
       for (int c = 0; c < DV; ++c) acc[r][c] = T::fma(pb, vv[c], acc[r][c]);
     }
   }
-  for (int r = 0; r < rows; ++r)
-    for (int c = 0; c < DV; ++c) T::store(orow[r] + c0 + c * T::N, acc[r][c]);
+  // Constant trip counts wherever acc is indexed: a run-time `r < rows` loop gave the tile a
+  // memory home (170-195 vector stack stores in the AVX-512/AVX2 instantiations before).
+#pragma GCC unroll 8
+  for (int r = 0; r < MR; ++r)
+    if (r < rows)
+#pragma GCC unroll 8
+      for (int c = 0; c < DV; ++c) T::store(orow[r] + c0 + c * T::N, acc[r][c]);
 }
 
 // One key block for one group of up to MR rows. m, l: the rows' running max and denominator.
@@ -53,14 +63,19 @@ inline void flash_block(const FlashArgs& a, const float* const* qrow, float* con
   constexpr int N = T::N, KB = KV * N;
   const int kn = std::min(KB, a.lk - k0);
   V acc[MR][KV];
+#pragma GCC unroll 8
   for (int r = 0; r < MR; ++r)
+#pragma GCC unroll 8
     for (int c = 0; c < KV; ++c) acc[r][c] = T::zero();
   for (int d = 0; d < a.dh; ++d) {
     const float* kd = kt + (static_cast<size_t>(k0 / 64) * a.dh + d) * 64 + k0 % 64;
     V kv[KV];
+#pragma GCC unroll 8
     for (int c = 0; c < KV; ++c) kv[c] = T::load(kd + c * N);
+#pragma GCC unroll 8
     for (int r = 0; r < MR; ++r) {
       const V qb = T::set1(qrow[r][d]);
+#pragma GCC unroll 8
       for (int c = 0; c < KV; ++c) acc[r][c] = T::fma(qb, kv[c], acc[r][c]);
     }
   }
@@ -68,15 +83,19 @@ inline void flash_block(const FlashArgs& a, const float* const* qrow, float* con
   float alpha[MR];
   const V scale = T::set1(a.scale);
   constexpr float kNegInf = -std::numeric_limits<float>::infinity();
+#pragma GCC unroll 8
   for (int r = 0; r < MR; ++r) {
+#pragma GCC unroll 8
     for (int c = 0; c < KV; ++c) T::store(p[r] + c * N, T::mul(acc[r][c], scale));
     for (int j = kn; j < KB; ++j) p[r][j] = kNegInf;  // padding keys (K^T holds zeros there)
     V mv = T::load(p[r]);
+#pragma GCC unroll 8
     for (int c = 1; c < KV; ++c) mv = T::max(mv, T::load(p[r] + c * N));
     const float mnew = std::max(m[r], T::hmax(mv));
     alpha[r] = vexp<F32x1>(m[r] - mnew);  // 0 on the first block (m = -inf)
     const V mn = T::set1(mnew);
     V sum = T::zero();
+#pragma GCC unroll 8
     for (int c = 0; c < KV; ++c) {
       const V e = vexp<T>(T::sub(T::load(p[r] + c * N), mn));
       T::store(p[r] + c * N, e);
@@ -114,6 +133,7 @@ void flash_rows(const FlashArgs& a, int head, int q0, int q1) {
       // Rows past the end reuse the last real row's pointers (computed, never stored).
       const float* qrow[MR];
       float* orow[MR];
+#pragma GCC unroll 8
       for (int r = 0; r < MR; ++r) {
         const size_t i = static_cast<size_t>(g + std::min(r, rows - 1));
         qrow[r] = a.q + i * a.ldq + hoff;
