@@ -20,12 +20,16 @@ struct Avx512Kernel {
       const int rem = g.ncols - 16 * p;
       mask[p] = rem >= 16 ? __mmask16(0xFFFF) : rem <= 0 ? __mmask16(0) : __mmask16((1u << rem) - 1);
     }
+    // Locals, not g's fields: a store through c could alias g, so GCC reloaded g.c and g.ldc
+    // after every one of the epilogue's 24 stores.
+    float* const c = g.c;
+    const size_t ldc = g.ldc;
     __m512 acc[MR][NP];
 #pragma GCC unroll 16
     for (int i = 0; i < MR; ++i)
 #pragma GCC unroll 2
       for (int p = 0; p < NP; ++p)
-        acc[i][p] = g.load_c ? _mm512_maskz_loadu_ps(mask[p], g.c + i * g.ldc + 16 * p)
+        acc[i][p] = g.load_c ? _mm512_maskz_loadu_ps(mask[p], c + i * ldc + 16 * p)
                              : _mm512_setzero_ps();
 
     const float* a = g.a;
@@ -94,7 +98,7 @@ struct Avx512Kernel {
         for (int i = 0; i < MR; ++i)
 #pragma GCC unroll 2
           for (int p = 0; p < NP; ++p)
-            _mm512_mask_storeu_ps(g.c + i * g.ldc + 16 * p, mask[p], acc[i][p]);
+            _mm512_mask_storeu_ps(c + i * ldc + 16 * p, mask[p], acc[i][p]);
         finish_sigmoid_tile(g, MR);
         return;
       }
@@ -110,7 +114,7 @@ struct Avx512Kernel {
 #pragma GCC unroll 16
     for (int i = 0; i < MR; ++i)
 #pragma GCC unroll 2
-      for (int p = 0; p < NP; ++p) _mm512_mask_storeu_ps(g.c + i * g.ldc + 16 * p, mask[p], acc[i][p]);
+      for (int p = 0; p < NP; ++p) _mm512_mask_storeu_ps(c + i * ldc + 16 * p, mask[p], acc[i][p]);
   }
 };
 
