@@ -62,6 +62,21 @@ inline void prefetch_lines_l2(const float* p, int lines) {
   for (int i = 0; i < lines; ++i) __builtin_prefetch(p + 16 * i, 0, 2);
 }
 
+// The x86 kernels' k loop: step() g.kc times, with g's prefetches paced between groups of
+// steps. Always inlined, so the kernel's accumulators (captured by reference) stay registers
+// (check_hot_loops.py verifies it on the built library).
+template <class Step>
+[[gnu::always_inline]] inline void k_loop_prefetching(const UkArgs& g, Step&& step) {
+  const float* pf = g.pf;
+  int pf_left = g.pf_lines;
+  const PrefetchPace pace = prefetch_pace(g.kc, pf_left);
+  for (int k0 = 0; k0 < g.kc; k0 += pace.every) {
+    for (int q = 0; q < pace.lines && pf_left > 0; ++q, --pf_left, pf += 16) __builtin_prefetch(pf, 0, 2);
+    for (int kk = k0, k1 = k0 + pace.every < g.kc ? k0 + pace.every : g.kc; kk < k1; ++kk) step();
+  }
+  prefetch_lines_l2(pf, pf_left);
+}
+
 using UkFn = void (*)(const UkArgs&);
 
 // The kernels of one ISA: fn[np - 1][mr] for mr in 1..mr_max, np in 1..np_max.

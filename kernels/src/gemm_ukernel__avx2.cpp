@@ -3,8 +3,6 @@
 // against 2 loads + 6 broadcasts, FMA-bound on two FMA ports (the classic Haswell+ shape).
 #include <immintrin.h>
 
-#include <algorithm>
-
 #include "gemm_ukernel.h"
 
 namespace osmi::kernels::detail {
@@ -39,25 +37,17 @@ struct Avx2Kernel {
     const float* a = g.a;
     const float* b = g.b;
     const size_t as = g.a_stride;
-    const float* pf = g.pf;
-    int pf_left = g.pf_lines;
-    const PrefetchPace pace = prefetch_pace(g.kc, pf_left);
-    for (int k0 = 0; k0 < g.kc; k0 += pace.every) {
-      for (int q = 0; q < pace.lines && pf_left > 0; ++q, --pf_left, pf += 16)
-        _mm_prefetch(reinterpret_cast<const char*>(pf), _MM_HINT_T1);
-      for (int kk = k0, k1 = std::min(g.kc, k0 + pace.every); kk < k1; ++kk) {
-        const __m256 b0 = _mm256_loadu_ps(b), b1 = _mm256_loadu_ps(b + 8);
+    k_loop_prefetching(g, [&] {
+      const __m256 b0 = _mm256_loadu_ps(b), b1 = _mm256_loadu_ps(b + 8);
 #pragma GCC unroll 8
-        for (int i = 0; i < MR; ++i) {
-          const __m256 av = _mm256_broadcast_ss(a + i);
-          acc[i][0] = _mm256_fmadd_ps(av, b0, acc[i][0]);
-          acc[i][1] = _mm256_fmadd_ps(av, b1, acc[i][1]);
-        }
-        a += as;
-        b += 16;
+      for (int i = 0; i < MR; ++i) {
+        const __m256 av = _mm256_broadcast_ss(a + i);
+        acc[i][0] = _mm256_fmadd_ps(av, b0, acc[i][0]);
+        acc[i][1] = _mm256_fmadd_ps(av, b1, acc[i][1]);
       }
-    }
-    prefetch_lines_l2(pf, pf_left);
+      a += as;
+      b += 16;
+    });
     if (g.epilogue) {
       if (g.bias && g.bias_per_row) {
 #pragma GCC unroll 8

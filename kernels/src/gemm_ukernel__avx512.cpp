@@ -4,8 +4,6 @@
 // FMA units, not the load ports (2-3 per cycle), set the pace.
 #include <immintrin.h>
 
-#include <algorithm>
-
 #include "gemm_ukernel.h"
 
 namespace osmi::kernels::detail {
@@ -36,28 +34,20 @@ struct Avx512Kernel {
     const float* b0 = g.b;
     const float* b1 = g.b + (NP > 1 ? g.b_panel : 0);
     const size_t as = g.a_stride;
-    const float* pf = g.pf;
-    int pf_left = g.pf_lines;
-    const PrefetchPace pace = prefetch_pace(g.kc, pf_left);
-    for (int k0 = 0; k0 < g.kc; k0 += pace.every) {
-      for (int q = 0; q < pace.lines && pf_left > 0; ++q, --pf_left, pf += 16)
-        _mm_prefetch(reinterpret_cast<const char*>(pf), _MM_HINT_T1);
-      for (int kk = k0, k1 = std::min(g.kc, k0 + pace.every); kk < k1; ++kk) {
-        __m512 bv[NP];
-        bv[0] = _mm512_loadu_ps(b0);
-        if constexpr (NP > 1) bv[1] = _mm512_loadu_ps(b1);
+    k_loop_prefetching(g, [&] {
+      __m512 bv[NP];
+      bv[0] = _mm512_loadu_ps(b0);
+      if constexpr (NP > 1) bv[1] = _mm512_loadu_ps(b1);
 #pragma GCC unroll 16
-        for (int i = 0; i < MR; ++i) {
-          const __m512 av = _mm512_set1_ps(a[i]);
+      for (int i = 0; i < MR; ++i) {
+        const __m512 av = _mm512_set1_ps(a[i]);
 #pragma GCC unroll 2
-          for (int p = 0; p < NP; ++p) acc[i][p] = _mm512_fmadd_ps(av, bv[p], acc[i][p]);
-        }
-        a += as;
-        b0 += 16;
-        b1 += 16;
+        for (int p = 0; p < NP; ++p) acc[i][p] = _mm512_fmadd_ps(av, bv[p], acc[i][p]);
       }
-    }
-    prefetch_lines_l2(pf, pf_left);
+      a += as;
+      b0 += 16;
+      b1 += 16;
+    });
 
     if (g.epilogue) {
       if (g.bias && g.bias_per_row) {
