@@ -91,6 +91,8 @@ void conv_chunk(const ConvJob& j, int chunk, int thread) {
   g.act = j.act;
   g.slope = j.slope;
   g.a_stride = kConvRowTile;
+  const int subs = (kConvRowTile + t.mr_max - 1) / t.mr_max;  // kernel calls per channel tile
+  const bool pf_block = j.prefetch_every_block || pbi < 2;   // see the prefetch comment below
   for (int kk0 = 0;; kk0 += j.kc) {
     const int kc = std::min(j.kc, j.kdim - kk0);
     j.im2col(j.src, p_begin, count, kk0, kc, col);
@@ -98,6 +100,10 @@ void conv_chunk(const ConvJob& j, int chunk, int thread) {
     g.b_panel = static_cast<size_t>(kc) * kPanel;
     g.load_c = kk0 != 0;
     g.epilogue = kk0 + j.kc >= j.kdim;
+    // Next-tile weight prefetch (below): the 64-byte lines of one tile's K block, shared out
+    // over the tile's kConvRowTile / mr kernel calls.
+    const int pf_lines = (kc * kConvRowTile + 15) / 16;
+    const int pf_share = (pf_lines + subs - 1) / subs;
     // Channel sub-blocks keep the weight K block (<= 32 tiles x 12 KiB) in L2 next to the col
     // block and the C block, whatever cout is (1792 in the fusion would need 1.8 MiB).
     for (int cb0 = ct_begin; cb0 < ct_end; cb0 += kTilesPerCoBlock) {
@@ -117,11 +123,8 @@ void conv_chunk(const ConvJob& j, int chunk, int thread) {
           // Weights that fit in L2 are cold only for a thread's first pixel block: blocks 0
           // and 1 (the first chunks dealt at 1 and 2 threads) prefetch, later ones do not (the
           // extra loop level cost the small early layers ~8% for lines already in L2).
-          const bool pf = pp == 0 && ct + 1 < cb1 && (j.prefetch_every_block || pbi < 2);
+          const bool pf = pp == 0 && ct + 1 < cb1 && pf_block;
           const float* nw = pf ? j.w + (static_cast<size_t>(ct + 1) * j.kdim + kk0) * kConvRowTile : nullptr;
-          const int pf_lines = (kc * kConvRowTile + 15) / 16;  // 64-byte lines of the next K block
-          const int subs = (kConvRowTile + t.mr_max - 1) / t.mr_max;
-          const int pf_share = (pf_lines + subs - 1) / subs;
           for (int sub = 0, si = 0; sub < kConvRowTile; sub += t.mr_max, ++si) {
             const int co0 = ct * kConvRowTile + sub;
             if (co0 >= j.s.cout) break;

@@ -107,8 +107,6 @@ void pack_rows(const float* x, int ld, int rows, int mr_max, int kc, float* dst)
               kc, dst + static_cast<size_t>(t0) * kc);
 }
 
-inline void prefetch_l2(const float* p) { __builtin_prefetch(p, 0, 2); }
-
 // The W slice the chunk uses after (kb, ct): the next K block of this column tile inside the
 // super-block, else the first K block of the next column tile; none after the last.
 struct NextSlice {
@@ -200,7 +198,7 @@ void gemm_chunk(const GemmJob& j, int chunk, int thread, float* pack) {
             const int lpp = next.lines_per_panel, q = line / lpp;
             g.pf = next.panel[q] + (line % lpp) * 16;
             g.pf_lines = std::min(e, (q + 1) * lpp) - line;
-            for (int l = line + g.pf_lines; l < e; ++l) prefetch_l2(next.panel[l / lpp] + (l % lpp) * 16);
+            if (const int rest = e - line - g.pf_lines; rest > 0) detail::prefetch_lines_l2(next.panel[q + 1], rest);
             line = e;
           }
           g.a = direct ? j.x + static_cast<size_t>(r0) * j.ldx + kk0

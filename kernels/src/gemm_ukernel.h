@@ -39,9 +39,9 @@ struct UkArgs {
   Act act;
   float slope;
   // Software prefetch into L2 of pf_lines 64-byte lines from pf (nullable): the drivers' next
-  // weight slice. The x86 kernels spread the prefetches through the k loop, one every
-  // kc / pf_lines steps: issued back to back (as the drivers did) they filled the line-fill
-  // buffers and stalled for ~5% of a GEMM's time (perf). A hint only: results never change.
+  // weight slice. The x86 kernels spread the prefetches through the k loop (prefetch_pace):
+  // issued back to back (as the drivers did) they filled the line-fill buffers and stalled
+  // for ~5% of a GEMM's time (perf). A hint only: results never change.
   const float* pf;
   int pf_lines;
 };
