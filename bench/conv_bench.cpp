@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "osmi/kernels/conv.h"
+#include "osmi/kernels/conv_winograd.h"
 #include "osmi/kernels/dispatch.h"
 #include "osmi/kernels/thread_pool.h"
 #include "peak_fma.h"
@@ -80,7 +81,9 @@ void counters(benchmark::State& st, double flops, int threads, double peak1, int
   st.counters["count"] = count;
 }
 
-void bm_ours(benchmark::State& st, ConvCase c, int threads, k::Isa isa) {
+// wino: conv2d_winograd (3x3 s1 only); GFLOPS still counts the direct convolution's FLOPs
+// (an effective rate: the Winograd path executes 4/9 of the multiplies).
+void bm_ours(benchmark::State& st, ConvCase c, int threads, k::Isa isa, bool wino = false) {
   if (!k::set_isa(isa)) {
     st.SkipWithError("ISA not supported here");
     return;
@@ -88,13 +91,20 @@ void bm_ours(benchmark::State& st, ConvCase c, int threads, k::Isa isa) {
   const k::Conv2dShape& s = c.s;
   auto x = rnd(size_t(s.cin) * s.h * s.w, 1), w = rnd(size_t(s.cout) * s.cin * s.k * s.k, 2, 0.05f);
   auto b = rnd(s.cout, 3);
-  std::vector<float> packed(k::conv_weight_floats(s)), y(size_t(s.cout) * s.out_h() * s.out_w());
-  k::pack_conv_weight(s, w.data(), packed.data());
-  std::vector<float> scratch(k::conv2d_scratch_floats(s, threads));
+  std::vector<float> packed(wino ? k::conv_winograd_weight_floats(s) : k::conv_weight_floats(s));
+  std::vector<float> y(size_t(s.cout) * s.out_h() * s.out_w());
+  if (wino) k::pack_conv_weight_winograd(s, w.data(), packed.data());
+  else k::pack_conv_weight(s, w.data(), packed.data());
+  std::vector<float> scratch(wino ? k::conv2d_winograd_scratch_floats(s, threads)
+                                  : k::conv2d_scratch_floats(s, threads));
   k::ThreadPool pool({threads, 50});
   auto run = [&] {
-    k::conv2d_packed(s, x.data(), packed.data(), b.data(), nullptr, k::Act::LeakyReLU, 0.1f,
-                     y.data(), scratch.data(), &pool);
+    if (wino)
+      k::conv2d_winograd(s, x.data(), packed.data(), b.data(), nullptr, k::Act::LeakyReLU, 0.1f,
+                         y.data(), scratch.data(), &pool);
+    else
+      k::conv2d_packed(s, x.data(), packed.data(), b.data(), nullptr, k::Act::LeakyReLU, 0.1f,
+                       y.data(), scratch.data(), &pool);
   };
   run();
   for (auto _ : st) {
@@ -184,17 +194,22 @@ struct Backbone {
   }
 };
 
-void bm_backbone_ours(benchmark::State& st, int threads) {
+// wino: the 3x3 stride-1 convs on conv2d_winograd, the rest on conv2d_packed (as the runtime
+// runs them by default).
+void bm_backbone_ours(benchmark::State& st, int threads, bool wino = false) {
   Backbone bb(480, 640);
   std::vector<std::vector<float>> packed;
   size_t max_act = 0, max_scratch = 0;
   for (size_t i = 0; i < bb.layers.size(); ++i) {
     const auto& s = bb.layers[i].s;
-    packed.emplace_back(k::conv_weight_floats(s));
-    k::pack_conv_weight(s, bb.w[i].data(), packed.back().data());
+    const bool w3 = wino && k::conv_winograd_applies(s);
+    packed.emplace_back(w3 ? k::conv_winograd_weight_floats(s) : k::conv_weight_floats(s));
+    if (w3) k::pack_conv_weight_winograd(s, bb.w[i].data(), packed.back().data());
+    else k::pack_conv_weight(s, bb.w[i].data(), packed.back().data());
     max_act = std::max(max_act, size_t(s.cout) * s.out_h() * s.out_w());
     max_act = std::max(max_act, size_t(s.cin) * s.h * s.w);
-    max_scratch = std::max(max_scratch, k::conv2d_scratch_floats(s, threads));
+    max_scratch = std::max(max_scratch, w3 ? k::conv2d_winograd_scratch_floats(s, threads)
+                                           : k::conv2d_scratch_floats(s, threads));
   }
   // Three rotating activation buffers: input, the block's mid, and the output.
   std::vector<float> buf[3] = {std::vector<float>(max_act), std::vector<float>(max_act),
@@ -202,6 +217,15 @@ void bm_backbone_ours(benchmark::State& st, int threads) {
   std::vector<float> scratch(max_scratch);
   auto img = rnd(size_t(3) * 480 * 640, 99);
   k::ThreadPool pool({threads, 50});
+  auto conv = [&](size_t i, const float* x, const float* res, float* y) {
+    const k::Conv2dShape& s = bb.layers[i].s;
+    if (wino && k::conv_winograd_applies(s))
+      k::conv2d_winograd(s, x, packed[i].data(), bb.b[i].data(), res, k::Act::LeakyReLU, 0.1f, y,
+                         scratch.data(), &pool);
+    else
+      k::conv2d_packed(s, x, packed[i].data(), bb.b[i].data(), res, k::Act::LeakyReLU, 0.1f, y,
+                       scratch.data(), &pool);
+  };
   auto run = [&] {
     std::copy(img.begin(), img.end(), buf[0].begin());
     int cur = 0;
@@ -209,14 +233,12 @@ void bm_backbone_ours(benchmark::State& st, int threads) {
       const Layer& l = bb.layers[i];
       if (l.residual) {  // y = x_block + conv3x3(conv1x1(x_block)); the mid is in buf[(cur+1)%3]
         const int mid = (cur + 1) % 3, out = (cur + 2) % 3;
-        k::conv2d_packed(l.s, buf[mid].data(), packed[i].data(), bb.b[i].data(), buf[cur].data(),
-                         k::Act::LeakyReLU, 0.1f, buf[out].data(), scratch.data(), &pool);
+        conv(i, buf[mid].data(), buf[cur].data(), buf[out].data());
         cur = out;
       } else {
         const bool is_mid = i + 1 < bb.layers.size() && bb.layers[i + 1].residual;
         const int out = (cur + 1) % 3;
-        k::conv2d_packed(l.s, buf[cur].data(), packed[i].data(), bb.b[i].data(), nullptr,
-                         k::Act::LeakyReLU, 0.1f, buf[out].data(), scratch.data(), &pool);
+        conv(i, buf[cur].data(), nullptr, buf[out].data());
         if (!is_mid) cur = out;  // a block's 1x1 output feeds its 3x3; the input stays `cur`
       }
     }
@@ -296,6 +318,10 @@ int main(int argc, char** argv) {
       };
       if (has512) reg("ours_avx512", [=](benchmark::State& st) { bm_ours(st, c, t, k::Isa::Avx512); });
       if (has2) reg("ours_avx2", [=](benchmark::State& st) { bm_ours(st, c, t, k::Isa::Avx2); });
+      if (k::conv_winograd_applies(c.s)) {
+        if (has512) reg("ours_winograd_avx512", [=](benchmark::State& st) { bm_ours(st, c, t, k::Isa::Avx512, true); });
+        if (has2) reg("ours_winograd_avx2", [=](benchmark::State& st) { bm_ours(st, c, t, k::Isa::Avx2, true); });
+      }
 #if OSMI_BENCH_HAVE_OPENCV
       reg("opencv", [=](benchmark::State& st) { bm_opencv(st, c, t); });
 #endif
@@ -304,6 +330,10 @@ int main(int argc, char** argv) {
     const std::string suffix = "darknet53_480x640/threads:" + std::to_string(t);
     benchmark::RegisterBenchmark(("backbone/ours_avx512/" + suffix).c_str(),
                                  [=](benchmark::State& st) { bm_backbone_ours(st, t); })
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+    benchmark::RegisterBenchmark(("backbone/ours_winograd_avx512/" + suffix).c_str(),
+                                 [=](benchmark::State& st) { bm_backbone_ours(st, t, true); })
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
 #if OSMI_BENCH_HAVE_OPENCV

@@ -33,6 +33,7 @@
 #include "osmi/format.h"
 #include "osmi/kernels/attention.h"
 #include "osmi/kernels/conv.h"
+#include "osmi/kernels/conv_winograd.h"
 #include "osmi/kernels/gemm.h"
 #include "osmi/kernels/norm.h"
 #include "osmi/kernels/reference.h"
@@ -65,7 +66,8 @@ struct FillStep { size_t n; float value; float* y; };
 // float* so the shared session buffer can be patched in like the other steps' scratch.
 struct SinkhornStep { int n1, n2; const float *src, *dst; double reg; int max_iter; double tol; bool simd; float* scratch; float* cost; };
 // ---- optimized steps (pool from the backend) ----
-struct PConvStep { k::Conv2dShape s; const float *x, *w, *b, *res; k::Act act; float slope; float *y, *scratch; };
+// wino: conv2d_winograd (3x3 stride 1, w in the Winograd layout), else conv2d_packed.
+struct PConvStep { k::Conv2dShape s; const float *x, *w, *b, *res; k::Act act; float slope; float *y, *scratch; bool wino; };
 struct PLinearStep { int m, n, kk; const float *x, *w; k::GemmEpilogue ep; float* y; };
 struct PLayerNormStep { int m, n; const float *x, *res, *gamma, *beta; float eps; float* y; };
 struct PGroupNormStep { bool tokens; int rows, cols, groups; const float *x, *gamma, *beta; float eps; float *y, *scratch; };
@@ -81,7 +83,10 @@ using StepArgs = std::variant<ConvStep, AvgPoolStep, ConcatStep, ToTokensStep, L
 struct Step {
   StepArgs args;
   int stage;
-  bool extra_scratch;  // scratch is the shared session-owned buffer (patched after binding)
+  // Scratch is a session-owned buffer (patched after binding): -1 none, 0 the one shared by
+  // the ops that run one at a time, 1 + b the one of concurrent branch b (ops of one branch
+  // run one at a time, the two branches side by side).
+  int extra_slot;
 };
 
 void execute(const ConvStep& a, ThreadPool*) { k::conv2d_ref(a.s, a.x, a.w, a.b, a.res, a.act, a.slope, a.y); }
@@ -122,7 +127,8 @@ void execute(const SinkhornStep& a, ThreadPool*) {
   a.cost[0] = static_cast<float>(r.cost);
 }
 void execute(const PConvStep& a, ThreadPool* pool) {
-  k::conv2d_packed(a.s, a.x, a.w, a.b, a.res, a.act, a.slope, a.y, a.scratch, pool);
+  if (a.wino) k::conv2d_winograd(a.s, a.x, a.w, a.b, a.res, a.act, a.slope, a.y, a.scratch, pool);
+  else k::conv2d_packed(a.s, a.x, a.w, a.b, a.res, a.act, a.slope, a.y, a.scratch, pool);
 }
 void execute(const PLinearStep& a, ThreadPool* pool) {
   k::gemm_packed(a.m, a.n, a.kk, a.x, a.kk, a.w, a.y, a.n, a.ep, pool);
@@ -175,13 +181,19 @@ struct Floats {
   ~Floats() { if (p) ::operator delete(p, std::align_val_t(64)); }
 };
 
-enum class Layout { kPlain, kGemm, kConv };
+// kWinograd: conv_winograd.h's U matrices, never stored in a file (16/9 of the weight's size),
+// always converted here.
+enum class Layout { kPlain, kGemm, kConv, kWinograd };
 
 class CpuBackend final : public Backend {
  public:
   Status prepare(const Model& model, unsigned char* arena, const BackendOptions& options) override;
   Status run(RunStats* stats) override;
-  size_t extra_scratch_bytes() const override { return extra_.n * sizeof(float); }
+  size_t extra_scratch_bytes() const override {
+    size_t b = 0;
+    for (const Floats& e : extra_) b += e.n * sizeof(float);
+    return b;
+  }
   bool concurrent_branches() const override { return branches_.ok; }
   size_t converted_weight_bytes() const override {
     size_t b = 0;
@@ -190,7 +202,8 @@ class CpuBackend final : public Backend {
   }
   std::vector<std::pair<void*, size_t>> owned_regions() const override {
     std::vector<std::pair<void*, size_t>> r;
-    if (extra_.n) r.emplace_back(extra_.p, extra_.n * sizeof(float));
+    for (const Floats& e : extra_)
+      if (e.n) r.emplace_back(e.p, e.n * sizeof(float));
     for (const auto& kv : converted_) r.emplace_back(kv.second.p, kv.second.n * sizeof(float));
     return r;
   }
@@ -206,15 +219,16 @@ class CpuBackend final : public Backend {
   const float* w(const fb::Op& op, int i) const { return view(op.weights()->Get(i), Layout::kPlain); }
   const float* wg(const fb::Op& op, int i) { return view(op.weights()->Get(i), Layout::kGemm); }
   const float* wc(const fb::Op& op, int i) { return view(op.weights()->Get(i), Layout::kConv); }
+  const float* wwino(const fb::Op& op, int i) { return view(op.weights()->Get(i), Layout::kWinograd); }
   const float* view(int tensor, Layout layout) const;
-  // Scratch of `floats` for an optimized step: the file's if large enough, else the shared
-  // session-owned buffer (pointer patched after binding; *extra set).
-  float* opt_scratch(const fb::Op& op, size_t floats, bool* extra) {
+  // Scratch of `floats` for an optimized step: the file's if large enough, else the
+  // session-owned buffer of the op's slot (pointer patched after binding; *extra = the slot).
+  float* opt_scratch(const fb::Op& op, size_t floats, int* extra) {
     if (op.scratch() >= 0 && model_->graph().tensors()->Get(op.scratch())->size() >= floats * sizeof(float)) {
       return scratch(op);
     }
-    *extra = true;
-    extra_need_ = std::max(extra_need_, floats);
+    *extra = slot_;
+    extra_need_[slot_] = std::max(extra_need_[slot_], floats);
     return nullptr;
   }
   k::MhaWeights mha_w(const fb::Op& op, int first) const {
@@ -240,18 +254,21 @@ class CpuBackend final : public Backend {
   unsigned char* arena_ = nullptr;
   ThreadPool* pool_ = nullptr;
   int threads_ = 1;       // threads the current op is bound for
+  int slot_ = 0;          // extra-scratch slot of the op being bound (Step::extra_slot)
+  bool winograd_ = true;  // BackendOptions::winograd_convs, optimized mode
   BranchRanges branches_; // ok: the two DarkNets run side by side, one thread each
   double branch_ms_[2] = {0, 0};
   std::vector<Step> steps_;
   std::map<std::pair<int, Layout>, Floats> converted_;
-  size_t extra_need_ = 0;
-  Floats extra_;
+  size_t extra_need_[3] = {0, 0, 0};
+  Floats extra_[3];
 };
 
 uint32_t packing_of(Layout l) {
   switch (l) {
     case Layout::kGemm: return format::kPackingGemmPanel16;
     case Layout::kConv: return format::kPackingConvRowTile12;
+    case Layout::kWinograd: return UINT32_MAX;  // no file holds it
     case Layout::kPlain: break;
   }
   return format::kPackingRowMajor;
@@ -275,6 +292,22 @@ Status CpuBackend::convert(int tensor, Layout layout) {
     if (t.packing() == format::kPackingGemmPanel16) unpack_gemm_panel16(rows, per_row, src, plain.p);
     else unpack_conv_tile12(rows, per_row, src, plain.p);
     converted_.emplace(std::make_pair(tensor, layout), std::move(plain));
+    return Status::Ok();
+  }
+  if (layout == Layout::kWinograd) {
+    // U = G g Gᵀ from the file's 12-row-tile or row-major [cout][cin][3][3] layout.
+    const int cin = static_cast<int>(t.shape()->Get(1));
+    const k::Conv2dShape cs{cin, 1, 1, static_cast<int>(rows), 3, 1};
+    Floats u(k::conv_winograd_weight_floats(cs));
+    if (t.packing() == format::kPackingConvRowTile12) {
+      k::pack_conv_weight_winograd_from_tiles(cs, src, u.p);
+    } else if (t.packing() == format::kPackingRowMajor) {
+      k::pack_conv_weight_winograd(cs, src, u.p);
+    } else {
+      return Status(StatusCode::kInternal, "weight '" + t.name()->str() + "' has packing " +
+                                               std::to_string(t.packing()) + ", cannot transform");
+    }
+    converted_.emplace(std::make_pair(tensor, layout), std::move(u));
     return Status::Ok();
   }
   if (t.packing() != format::kPackingRowMajor) {  // check_op rules this out; keep it explicit
@@ -326,7 +359,11 @@ Status CpuBackend::convert_weights(const fb::Op& op, bool reference) {
   std::vector<Layout> layout(static_cast<size_t>(n), Layout::kPlain);
   if (!reference && runs_packed(*model_, op)) {
     switch (op.options_type()) {
-      case fb::OpOptions::Conv2dOptions: layout[0] = Layout::kConv; break;
+      case fb::OpOptions::Conv2dOptions: {
+        const auto& o = *op.options_as_Conv2dOptions();
+        layout[0] = winograd_ && o.kernel() == 3 && o.stride() == 1 ? Layout::kWinograd : Layout::kConv;
+        break;
+      }
       case fb::OpOptions::LinearOptions: layout[0] = Layout::kGemm; break;
       case fb::OpOptions::MultiHeadAttentionOptions:
       case fb::OpOptions::TransformerEncoderLayerOptions:
@@ -355,7 +392,7 @@ Step CpuBackend::bind_reference(const fb::Op& op) const {
   const int x0 = op.inputs() && op.inputs()->size() ? op.inputs()->Get(0) : -1;
   const int y0 = op.outputs()->Get(0);
   const int stage = static_cast<int>(op.stage());
-  auto step = [&](StepArgs a) { return Step{std::move(a), stage, false}; };
+  auto step = [&](StepArgs a) { return Step{std::move(a), stage, -1}; };
   const auto dim = [&](int t, int axis) { return dim_of(m, t, axis); };
   switch (op.options_type()) {
     case fb::OpOptions::Conv2dOptions: {
@@ -449,15 +486,18 @@ Step CpuBackend::bind(const fb::Op& op) {
   const int x0 = op.inputs()->Get(0);
   const int stage = static_cast<int>(op.stage());
   const auto dim = [&](int t, int axis) { return dim_of(m, t, axis); };
-  bool extra = false;
+  int extra = -1;
   switch (op.options_type()) {
     case fb::OpOptions::Conv2dOptions: {
       const auto& o = *op.options_as_Conv2dOptions();
       const k::Conv2dShape s{dim(x0, 0), dim(x0, 1), dim(x0, 2),
                              dim(op.weights()->Get(0), 0), o.kernel(), o.stride()};
-      float* sc = opt_scratch(op, k::conv2d_scratch_floats(s, threads_), &extra);
-      return Step{PConvStep{s, in(op, 0), wc(op, 0), w(op, 1), opt_in(op, o.has_residual(), 1),
-                            static_cast<k::Act>(o.activation()), o.negative_slope(), out(op), sc},
+      const bool wino = winograd_ && k::conv_winograd_applies(s);
+      float* sc = opt_scratch(op, wino ? k::conv2d_winograd_scratch_floats(s, threads_)
+                                       : k::conv2d_scratch_floats(s, threads_), &extra);
+      return Step{PConvStep{s, in(op, 0), wino ? wwino(op, 0) : wc(op, 0), w(op, 1),
+                            opt_in(op, o.has_residual(), 1), static_cast<k::Act>(o.activation()),
+                            o.negative_slope(), out(op), sc, wino},
                   stage, extra};
     }
     case fb::OpOptions::LinearOptions: {
@@ -471,7 +511,7 @@ Step CpuBackend::bind(const fb::Op& op) {
       ep.slope = o.negative_slope();
       return Step{PLinearStep{rows_of(m, x0), dim(wt, 0), dim(wt, 1), in(op, 0), wg(op, 0), ep,
                               out(op)},
-                  stage, false};
+                  stage, -1};
     }
     case fb::OpOptions::LayerNormOptions: {
       const auto& o = *op.options_as_LayerNormOptions();
@@ -479,7 +519,7 @@ Step CpuBackend::bind(const fb::Op& op) {
       return Step{PLayerNormStep{rows_of(m, x0), dim(x0, r - 1), in(op, 0),
                                  opt_in(op, o.has_residual(), 1), w(op, 0), w(op, 1), o.eps(),
                                  out(op)},
-                  stage, false};
+                  stage, -1};
     }
     case fb::OpOptions::GroupNormOptions: {
       const auto& o = *op.options_as_GroupNormOptions();
@@ -542,6 +582,7 @@ Status CpuBackend::prepare(const Model& model, unsigned char* arena, const Backe
   arena_ = arena;
   pool_ = options.reference ? nullptr : options.pool;
   converted_.clear();
+  winograd_ = options.winograd_convs;
   const auto* ops = model.graph().ops();
   if (!ops) return Status::Ok();
   for (const fb::Op* op : *ops) OSMI_RETURN_IF_ERROR(convert_weights(*op, options.reference));
@@ -552,25 +593,17 @@ Status CpuBackend::prepare(const Model& model, unsigned char* arena, const Backe
   if (pool_ && pool_->threads() == 2 && options.concurrent_branches)
     branches_ = find_concurrent_branches(model);
   OSMI_RETURN_IF_ERROR(bind_all(options));
-  if (branches_.ok) {
-    // A branch op that needs the shared session buffer cannot run beside the other branch.
-    bool shared = false;
-    for (int i = branches_.region_first(); i <= branches_.region_last(); ++i)
-      shared |= steps_[static_cast<size_t>(i)].extra_scratch;
-    if (shared) {
-      branches_ = BranchRanges{};
-      OSMI_RETURN_IF_ERROR(bind_all(options));
-    }
+  for (int e = 0; e < 3; ++e) {
+    if (!extra_need_[e]) continue;
+    extra_[e] = Floats(extra_need_[e]);
+    std::memset(extra_[e].p, 0, extra_need_[e] * sizeof(float));
   }
-  if (extra_need_) {
-    extra_ = Floats(extra_need_);
-    std::memset(extra_.p, 0, extra_need_ * sizeof(float));
-    for (Step& s : steps_) {
-      if (!s.extra_scratch) continue;
-      std::visit([&](auto& a) {
-        if constexpr (requires { a.scratch = extra_.p; }) a.scratch = extra_.p;
-      }, s.args);
-    }
+  for (Step& s : steps_) {
+    if (s.extra_slot < 0) continue;
+    float* p = extra_[s.extra_slot].p;
+    std::visit([&](auto& a) {
+      if constexpr (requires { a.scratch = p; }) a.scratch = p;
+    }, s.args);
   }
   return Status::Ok();
 }
@@ -580,16 +613,18 @@ Status CpuBackend::prepare(const Model& model, unsigned char* arena, const Backe
 Status CpuBackend::bind_all(const BackendOptions& options) {
   const auto* ops = model_->graph().ops();
   steps_.clear();
-  extra_need_ = 0;
+  for (size_t& e : extra_need_) e = 0;
   steps_.reserve(ops->size());
   const int pool_threads = pool_ ? pool_->threads() : 1;
   for (int i = 0; i < static_cast<int>(ops->size()); ++i) {
     const bool in_branch = branches_.ok && i >= branches_.region_first() && i <= branches_.region_last();
     threads_ = in_branch ? 1 : pool_threads;
+    slot_ = !in_branch ? 0 : i >= branches_.first[0] && i <= branches_.last[0] ? 1 : 2;
     const fb::Op& op = *ops->Get(static_cast<uint32_t>(i));
     steps_.push_back(options.reference ? bind_reference(op) : bind(op));
   }
   threads_ = pool_threads;
+  slot_ = 0;
   return Status::Ok();
 }
 

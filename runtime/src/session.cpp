@@ -191,6 +191,7 @@ Status Session::create(const Model& model, const SessionOptions& options,
   bo.pool = impl.pool.get();
   bo.cuda_tf32 = options.cuda_precision == CudaPrecision::kTf32;
   bo.concurrent_branches = options.concurrent_branches;
+  bo.winograd_convs = options.winograd_convs;
   OSMI_RETURN_IF_ERROR(impl.backend->prepare(model, impl.arena, bo));
 
   if (options.prefault) {

@@ -47,7 +47,7 @@ gtest_discover_tests(osmi_kernels_contract_test TEST_PREFIX "kernels." DISCOVERY
 # gemm_s8_f16w_test: the int8 (SDOT / NEON / scalar) and FP16-weight GEMMs, every ISA variant.
 # im2col_panels_test: the conv's private im2col variants (kernels/src) against its baseline.
 add_executable(osmi_kernels_simd_test thread_pool_test.cpp gemm_packed_test.cpp
-  conv2d_packed_test.cpp gemm_s8_f16w_test.cpp im2col_panels_test.cpp)
+  conv2d_packed_test.cpp conv2d_winograd_test.cpp gemm_s8_f16w_test.cpp im2col_panels_test.cpp)
 target_link_libraries(osmi_kernels_simd_test PRIVATE osmi_kernels GTest::gtest_main)
 target_include_directories(osmi_kernels_simd_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/common
                            ${PROJECT_SOURCE_DIR}/kernels/src)

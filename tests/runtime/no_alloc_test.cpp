@@ -191,8 +191,8 @@ TEST(NoAllocation, TwoHundredRunsAllocateNothing) {
     std::mt19937 rng(3);
     std::uniform_real_distribution<float> u(-1, 1);
     // The row-major file carries no conv scratch (only pack_weights adds the kernels' need), so
-    // its convs use the shared session buffer and the branches cannot run side by side.
-    EXPECT_EQ(s->concurrent_branches(), !c.reference && c.threads == 2 && c.packed_file);
+    // its convs use session buffers, one per branch: the branches still run side by side.
+    EXPECT_EQ(s->concurrent_branches(), !c.reference && c.threads == 2);
     for (const char* name : {"img", "seg", "lang", "gt"}) {
       size_t n = 0;
       float* p = s->input_data(name, &n);

@@ -132,10 +132,11 @@ std::vector<k::Isa> isas() {
   return v;
 }
 
-SessionOptions opts(bool reference, int threads) {
+SessionOptions opts(bool reference, int threads, bool winograd = true) {
   SessionOptions o;
   o.reference_kernels = reference;
   o.threads = threads;
+  o.winograd_convs = winograd;
   return o;
 }
 
@@ -155,22 +156,26 @@ void compare_all(GraphBuilder (*make)(uint32_t), const char* tag) {
   const k::Isa best = k::active_isa();
   for (k::Isa isa : isas()) {
     ASSERT_TRUE(k::set_isa(isa));
-    for (const LoadedImage* li : {&plain, &packed}) {
+    for (const LoadedImage* li : {&plain, &packed})
+    for (const bool wino : {true, false}) {
       const bool is_packed = li == &packed;
       const GraphBuilder& g = is_packed ? packed_g : plain_g;
       const std::string what = std::string(tag) + " " + k::isa_name(isa) +
-                               (is_packed ? " packed file" : " row-major file");
-      Outputs one = run_once(*li->model, g, opts(false, 1), &s);
+                               (is_packed ? " packed file" : " row-major file") +
+                               (wino ? " winograd" : " direct");
+      Outputs one = run_once(*li->model, g, opts(false, 1, wino), &s);
       expect_close(one, ref, what + " 1 thread");
       if (is_packed && std::string(tag) == "all_ops") {
-        EXPECT_EQ(s->converted_weight_bytes(), 0u);
+        // A packed file converts nothing, except the 3x3 stride-1 convs' Winograd transform.
+        if (wino) EXPECT_GT(s->converted_weight_bytes(), 0u) << what;
+        else EXPECT_EQ(s->converted_weight_bytes(), 0u) << what;
       }
       if (!is_packed) {
         EXPECT_GT(s->converted_weight_bytes(), 0u);
       }
       const size_t extra1 = s->extra_scratch_bytes();
       for (int threads : {2, 3}) {
-        EXPECT_EQ(run_once(*li->model, g, opts(false, threads), &s), one)
+        EXPECT_EQ(run_once(*li->model, g, opts(false, threads, wino), &s), one)
             << what << ": " << threads << " threads differ from 1 thread";
         EXPECT_GE(s->extra_scratch_bytes(), extra1);
         EXPECT_EQ(s->threads(), threads);

@@ -24,8 +24,11 @@ with tempfile.TemporaryDirectory() as d:
 
     j = bench()
     assert j["isa"] == "scalar" and j["kernels"] == "optimized", j
-    # A pre-packed file on the optimized kernels converts nothing at create.
-    assert j["session_converted_weight_bytes"] == 0, j
+    # By default the 3x3 stride-1 convs run as Winograd: their weights are transformed at create.
+    assert j["conv3x3"] == "winograd_f2x3" and j["session_converted_weight_bytes"] > 0, j
+    # With --direct-conv a pre-packed file on the optimized kernels converts nothing at create.
+    j = bench("--direct-conv")
+    assert j["conv3x3"] == "direct" and j["session_converted_weight_bytes"] == 0, j
     assert j["concurrent_branches"] is False, j  # one thread
     j = bench("--threads", "2", "--pin")
     assert j["threads"] == 2 and j["pinned_workers"] is True, j

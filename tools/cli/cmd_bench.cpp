@@ -75,7 +75,7 @@ void fill_inputs(const Model& model, Session& s) {
 }  // namespace
 
 int cmd_bench(const std::vector<std::string>& argv) {
-  Args args(argv, {"--model", "--iters", "--warmup", "--threads", "--budget-ms", "--rate", kDeviceFlag, kPrecisionFlag}, {"--json", "--reference-kernels", "--pin"});
+  Args args(argv, {"--model", "--iters", "--warmup", "--threads", "--budget-ms", "--rate", kDeviceFlag, kPrecisionFlag}, {"--json", "--reference-kernels", "--pin", "--direct-conv"});
   if (!args.positional().empty()) throw ArgError("unexpected argument '" + args.positional()[0] + "'");
   const std::string path = args.str("--model");
   const long iters = args.integer("--iters", 100, 1, 10000000);
@@ -97,6 +97,7 @@ int cmd_bench(const std::vector<std::string>& argv) {
   so.threads = threads;
   so.reference_kernels = args.has("--reference-kernels");
   so.pin_threads = args.has("--pin");
+  so.winograd_convs = !args.has("--direct-conv");
   so.device = device;
   so.cuda_precision = precision;
   std::unique_ptr<Session> session;
@@ -168,6 +169,7 @@ int cmd_bench(const std::vector<std::string>& argv) {
       {"build_commit", OSMI_BUILD_COMMIT},
       {"isa", isa},
       {"kernels", so.reference_kernels ? "reference" : "optimized"},
+      {"conv3x3", on_cuda || so.reference_kernels || !so.winograd_convs ? "direct" : "winograd_f2x3"},
       {"device", device_name(session->device())},
       {"device_requested", device_name(device)},
       {"device_note", session->device_note()},
@@ -207,6 +209,7 @@ int cmd_bench(const std::vector<std::string>& argv) {
   std::printf("model %s  (build %s, isa %s, %d thread(s), %zu cpu(s) in affinity mask)\n", path.c_str(),
               OSMI_BUILD_COMMIT, isa.c_str(), threads, cpus.size());
   if (session->concurrent_branches()) std::printf("the two DarkNets run side by side, one thread each\n");
+  std::printf("3x3 stride-1 convs: %s\n", j["conv3x3"] == "direct" ? "direct (implicit GEMM)" : "Winograd F(2x2, 3x3)");
   std::printf("device %s%s%s\n", device_name(session->device()),
               on_cuda ? (precision == CudaPrecision::kTf32 ? " (tf32)" : " (fp32)") : "",
               device == Device::kAuto ? ("   [" + session->device_note() + "]").c_str() : "");

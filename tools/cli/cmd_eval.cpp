@@ -112,7 +112,7 @@ struct SampleResult {
 }  // namespace
 
 int cmd_eval(const std::vector<std::string>& argv) {
-  Args args(argv, {"--model", "--dataset", "--threads"}, {"--json"});
+  Args args(argv, {"--model", "--dataset", "--threads"}, {"--json", "--direct-conv"});
   if (!args.positional().empty()) throw ArgError("unexpected argument '" + args.positional()[0] + "'");
   const int threads = static_cast<int>(args.integer("--threads", 1, 1, 256));
   const std::string model_path = args.str("--model");
@@ -145,6 +145,7 @@ int cmd_eval(const std::vector<std::string>& argv) {
   const std::unique_ptr<TextEmbedder> vci_embedder = make_text_embedder(model->text_encoder(), cfg.d_vci());
   PipelineOptions po;
   po.session.threads = threads;
+  po.session.winograd_convs = !args.has("--direct-conv");
   po.max_image_width = ds.width;
   po.max_image_height = ds.height;
   po.want_mask = true;

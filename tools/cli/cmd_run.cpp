@@ -31,7 +31,7 @@ int cmd_run(const std::vector<std::string>& argv) {
             {"--model", "--image", "--seg", "--llp", "--instruction", "--vci", "--description", "--ova",
              "--points", "--camera", "--threads", "--budget-ms", "--mask", "--overlay", kDeviceFlag,
              kPrecisionFlag},
-            {"--json"});
+            {"--json", "--direct-conv"});
   if (!args.positional().empty()) throw ArgError("unexpected argument '" + args.positional()[0] + "'");
   const int threads = static_cast<int>(args.integer("--threads", 1, 1, 256));
   const double budget = args.number("--budget-ms", 0.0, 0.0, 1e7);
@@ -79,6 +79,7 @@ int cmd_run(const std::vector<std::string>& argv) {
 
   PipelineOptions po;
   po.session.threads = threads;
+  po.session.winograd_convs = !args.has("--direct-conv");
   po.session.device = device;
   po.session.cuda_precision = precision;
   po.max_image_width = std::max(image.cols, frame.seg.cols);

@@ -13,11 +13,11 @@ void usage() {
                "  info M.osmi [--json]\n"
                "  run --model M.osmi --image IMG.png [--seg SEG.png] (--llp H.npy | --instruction TEXT)\n"
                "      [--vci H.npy | --description TEXT] [--ova FEATS.npy | --points CLOUD.ply --camera X,Y,Z]\n"
-               "      [--threads N] [--budget-ms B] [--mask OUT.png] [--overlay OUT.png] [--json]\n"
+               "      [--threads N] [--budget-ms B] [--mask OUT.png] [--overlay OUT.png] [--json] [--direct-conv]\n"
                "  ot --source S.npy --target T.npy [--reg E] [--max-iters N] [--tol T] [--json]\n"
                "  bench --model M.osmi [--iters N] [--warmup N] [--threads N] [--budget-ms B] [--rate HZ] [--json]\n"
-               "        [--reference-kernels] [--pin]\n"
-               "  eval --model M.osmi --dataset DIR [--threads N] [--json]\n");
+               "        [--reference-kernels] [--pin] [--direct-conv]\n"
+               "  eval --model M.osmi --dataset DIR [--threads N] [--json] [--direct-conv]\n");
 }
 }  // namespace
 

@@ -71,6 +71,12 @@ struct SessionOptions {
   // plan; checked at create, see concurrent_branches()). With more threads they run one after
   // the other on all of them. Outputs are identical either way; the other ops use every thread.
   bool concurrent_branches = true;
+  // CPU, optimized kernels: run the 3x3 stride-1 convolutions (most of the two DarkNets and the
+  // fusions) as Winograd F(2x2, 3x3) (kernels/conv_winograd.h): 2.25x fewer multiplies, rounding
+  // within a small multiple of the direct convolution's. Their weights are transformed at create
+  // into session-owned memory, 16/9 of their size (converted_weight_bytes()), while the file's
+  // copies stay untouched. Off: the direct implicit-GEMM convolution on the file's weights.
+  bool winograd_convs = true;
 };
 
 struct RunOptions {

@@ -1,0 +1,43 @@
+// 3x3 stride-1 convolution by Winograd's minimal filtering F(2x2, 3x3) (Lavin & Gray 2016) on
+// the packed-GEMM micro-kernels. Each 2x2 output tile is computed from a 4x4 input patch d:
+//   V = Bᵀ d B (input transform),  U = G g Gᵀ (weights, once at load),
+//   M_ξ[co][t] = Σ_ci U_ξ[co][ci] · V_ξ[ci][t]  for the 16 positions ξ (16 GEMMs, K = cin),
+//   y = Aᵀ M A (output transform), then bias, activation, residual as conv2d_packed.
+// 16 multiplies per tile and (co, ci) pair instead of 36: 2.25x fewer FLOPs than the direct
+// convolution. The transforms add only ±1 and ±1/2 combinations, so the rounding error stays
+// within a small multiple of the direct convolution's (the test derives its bound from Σ|U||V|).
+// Same NCHW layout, padding 1, as conv2d_packed; the result does not depend on the thread count.
+//
+// Weight layout (format::kPackingWinogradF2x3, session-converted): the 16 matrices U_ξ
+// [cout][cin], each cut into tiles of 12 output channels stored ci-major:
+//   packed[((ξ·tiles + t)·cin + ci)·12 + i] = U_ξ[12t + i][ci], zero rows past cout.
+// U is computed in double from the [cout][cin][3][3] weights and rounded once.
+#pragma once
+#include <cstddef>
+
+#include "osmi/kernels/reference.h"
+
+namespace osmi::kernels {
+
+class ThreadPool;
+
+// The shapes conv2d_winograd runs: 3x3, stride 1 (padding 1).
+inline bool conv_winograd_applies(const Conv2dShape& s) { return s.k == 3 && s.stride == 1; }
+
+size_t conv_winograd_weight_floats(const Conv2dShape& s);  // 16 · round_up(cout, 12) · cin
+void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* packed);  // w [cout][cin][3][3]
+// The same from conv2d_packed's layout (conv.h, format::kPackingConvRowTile12), bit for bit.
+void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* tiles12, float* packed);
+
+// Scratch for conv2d_winograd with a pool of `threads` threads (1 without a pool).
+size_t conv2d_winograd_scratch_floats(const Conv2dShape& s, int threads);
+
+// conv2d_ref's semantics for a shape conv_winograd_applies() accepts (bias, residual nullable;
+// residual added after the activation), rounding aside. Uses the active ISA's micro-kernels;
+// splits tile blocks and channel blocks over `pool`. No allocation. y must not overlap x or
+// the residual.
+void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u, const float* bias,
+                     const float* residual, Act act, float slope, float* y, float* scratch,
+                     ThreadPool* pool);
+
+}  // namespace osmi::kernels

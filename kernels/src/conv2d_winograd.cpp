@@ -1,0 +1,293 @@
+// Winograd F(2x2, 3x3) convolution (conv_winograd.h) on the packed-GEMM micro-kernels.
+//
+// Per chunk (a block of <= 64 output tiles = 256 pixels, x a range of 12-channel tiles, one
+// pool task), for each sub-block of <= 192 output channels:
+//   for each block of <= 128 input channels:
+//     input transform: V[ξ][ci][tile] for the block's tiles, as 16-tile panels (scratch, L2)
+//     for each ξ, 32-tile (AVX-512) / 16-tile column tile, channel tile:
+//       micro-kernel, C = M[ξ][co][tile] (scratch, ldc = tiles per block), A = U_ξ, B = V_ξ
+//   output transform: y = Aᵀ M A per tile, then bias, activation, residual, into NCHW y.
+// M is a sum over ci of one in-order FMA chain per element (fixed ci blocks), and the transforms
+// are fixed expressions, so the result does not depend on how chunks fall on threads.
+// The weights (16/9 of the direct convolution's) are read once per tile block, 256 pixels, so
+// per pixel the weight stream is 0.89x that of conv2d_packed's 128-pixel blocks.
+#include <algorithm>
+#include <cstring>
+
+#include "activation.h"
+#include "gemm_ukernel.h"
+#include "osmi/kernels/conv.h"
+#include "osmi/kernels/conv_winograd.h"
+#include "osmi/kernels/thread_pool.h"
+#include "winograd_f2x3_transforms.h"
+
+namespace osmi::kernels {
+namespace {
+
+using detail::UkArgs;
+using detail::UkTable;
+
+constexpr int kTile = kConvRowTile;  // 12 output channels per weight tile
+constexpr int kKc = 256;             // input channels per K block (a V slice of 256 x 32 = 32 KiB: L1)
+constexpr int kMaxTb = 64;           // tiles per block
+// A small image (the 15x20 stages: 80 tiles, with the largest weights, up to 205 MB of U) is one
+// block, so its weights stream from memory once, not twice.
+constexpr int kMaxSingleTb = detail::kWinoMaxTb;
+constexpr int kCoSubTiles = 16;      // channel tiles per M pass (192 channels)
+constexpr int kPanel = 16;
+// V of every input channel is kept for the whole tile block (transformed once, reused by every
+// channel sub-block) when it fits in this much of the 2 MiB L2; otherwise each sub-block
+// transforms its K blocks again (the fusion's 768/1792 channels), which costs ~1/cout of the
+// multiplies.
+constexpr size_t kVKeepBytes = size_t(10) << 20;  // 10 MiB
+
+int round_up(int v, int m) { return (v + m - 1) / m * m; }
+int ceil_div(int a, int b) { return (a + b - 1) / b; }
+
+struct TileBlocking {
+  int tb;      // tiles per block (multiple of 16)
+  int blocks;
+};
+TileBlocking tile_blocking(int ntiles) {
+  if (ntiles <= kMaxSingleTb) return {round_up(std::max(ntiles, 1), kPanel), 1};
+  const int blocks = std::max(1, ceil_div(ntiles, kMaxTb));
+  const int tb = round_up(ceil_div(ntiles, blocks), kPanel);
+  return {tb, ceil_div(ntiles, tb)};
+}
+
+// Per-thread scratch, in floats, each part a multiple of 16 floats (64-byte aligned offsets).
+struct ScratchLayout {
+  bool keep_v;     // V of all K blocks kept (see kVKeepBytes)
+  size_t v_block;  // floats of one K block's V: 16 · tb · kc
+  size_t v, m, work, total;
+};
+ScratchLayout scratch_layout(const Conv2dShape& s, const TileBlocking& tbk) {
+  const int cs = std::min(round_up(s.cout, kTile), kCoSubTiles * kTile);
+  const int kc = std::min(kKc, std::max(s.cin, 1));
+  const int kblocks = ceil_div(std::max(s.cin, 1), kc);
+  ScratchLayout l;
+  l.v_block = static_cast<size_t>(16) * tbk.tb * kc;
+  l.keep_v = kblocks > 1 || ceil_div(s.cout, kTile) > kCoSubTiles
+                 ? l.v_block * kblocks * sizeof(float) <= kVKeepBytes
+                 : true;
+  l.v = 0;
+  l.m = l.v + l.v_block * (l.keep_v ? kblocks : 1);
+  l.work = l.m + static_cast<size_t>(16) * cs * tbk.tb;
+  l.total = l.work + static_cast<size_t>(round_up(16 * (kMaxSingleTb + 2), 16));
+  return l;
+}
+
+struct WinoJob {
+  const UkTable* t;
+  detail::WinoTransforms tr;
+  Conv2dShape s;
+  int th, tw, ntiles, kc;
+  const float* x;
+  const float* u;
+  const float* bias;
+  const float* res;
+  Act act;
+  float slope;
+  float* y;
+  float* scratch;
+  ScratchLayout sl;
+  TileBlocking tbk;
+  int co_tiles, co_blocks;
+};
+
+void wino_chunk(const WinoJob& j, int chunk, int thread) {
+  const UkTable& t = *j.t;
+  const int tbi = chunk % j.tbk.blocks, cbi = chunk / j.tbk.blocks;
+  const int t0 = tbi * j.tbk.tb, nt = std::min(j.tbk.tb, j.ntiles - t0);
+  const int ct_begin = static_cast<int>(int64_t(j.co_tiles) * cbi / j.co_blocks);
+  const int ct_end = static_cast<int>(int64_t(j.co_tiles) * (cbi + 1) / j.co_blocks);
+  if (nt <= 0 || ct_begin >= ct_end) return;
+  float* base = j.scratch + j.sl.total * thread;
+  float* m = base + j.sl.m;
+  const int tb = j.tbk.tb;
+  const int panels = ceil_div(nt, kPanel);
+  const int tile_cols = t.np_max * kPanel;
+  const int cin = j.s.cin, cout = j.s.cout;
+  const size_t ms = static_cast<size_t>(std::min(round_up(cout, kTile), kCoSubTiles * kTile)) * tb;
+
+  detail::WinoInput in{j.x, j.s.h, j.s.w, j.tw, t0, nt, 0, 0, nullptr, base + j.sl.work};
+  auto v_of = [&](int kb) { return base + j.sl.v + (j.sl.keep_v ? kb : 0) * j.sl.v_block; };
+  auto transform = [&](int ci0) {
+    in.ci0 = ci0;
+    in.kc = std::min(j.kc, cin - ci0);
+    in.v = v_of(ci0 / j.kc);
+    j.tr.input(in);
+  };
+  if (j.sl.keep_v)
+    for (int ci0 = 0; ci0 < cin; ci0 += j.kc) transform(ci0);
+
+  const int subs = (kTile + t.mr_max - 1) / t.mr_max;  // kernel calls per channel tile
+  UkArgs g{};
+  g.a_stride = kTile;
+  g.ldc = static_cast<size_t>(tb);
+  g.epilogue = false;
+  g.act = Act::None;
+  for (int cs = ct_begin; cs < ct_end; cs += kCoSubTiles) {
+    const int ce = std::min(ct_end, cs + kCoSubTiles);
+    const int cs0 = cs * kTile;
+    for (int ci0 = 0; ci0 < cin; ci0 += j.kc) {
+      const int kc = std::min(j.kc, cin - ci0);
+      if (!j.sl.keep_v) transform(ci0);
+      const float* v = v_of(ci0 / j.kc);
+      g.kc = kc;
+      g.b_panel = static_cast<size_t>(kc) * kPanel;
+      g.load_c = ci0 != 0;
+      const size_t xi_stride = static_cast<size_t>(panels) * kc * kPanel;
+      const int pf_lines = (kc * kTile + 15) / 16;
+      const int pf_share = (pf_lines + subs - 1) / subs;
+      for (int xi = 0; xi < 16; ++xi) {
+        for (int pp = 0; pp * tile_cols < nt; ++pp) {
+          const int np = std::min(t.np_max, panels - pp * t.np_max);
+          const detail::UkFn* fns = t.fn[np - 1];
+          g.ncols = std::min(np * kPanel, nt - pp * tile_cols);
+          g.b = v + xi * xi_stride + static_cast<size_t>(pp) * t.np_max * g.b_panel;
+          for (int ct = cs; ct < ce; ++ct) {
+            // The first column tile meets each weight tile's K block (12 x kc floats,
+            // contiguous) cold: it prefetches the next tile's block into L2, spread through the
+            // k loops of this tile's kernel calls (as conv2d_packed does).
+            const bool pf = pp == 0 && ct + 1 < ce;
+            const float* nw = pf ? j.u + ((static_cast<size_t>(xi) * j.co_tiles + ct + 1) * cin + ci0) * kTile : nullptr;
+            for (int sub = 0, si = 0; sub < kTile; sub += t.mr_max, ++si) {
+              const int co = ct * kTile + sub;
+              if (co >= cout) break;
+              const int mr = std::min(t.mr_max, cout - co);
+              const int first = std::min(pf_lines, si * pf_share);
+              g.pf = pf ? nw + first * 16 : nullptr;
+              g.pf_lines = pf ? std::min(pf_lines, first + pf_share) - first : 0;
+              g.a = j.u + ((static_cast<size_t>(xi) * j.co_tiles + ct) * cin + ci0) * kTile + sub;
+              g.c = m + xi * ms + static_cast<size_t>(co - cs0) * tb + pp * tile_cols;
+              fns[mr](g);
+            }
+          }
+        }
+      }
+    }
+    const detail::WinoOutput out{m, ms, tb, cs0, j.s.h, j.s.w, j.tw, t0, nt, cs0,
+                                 std::min(cout, ce * kTile), j.bias, j.res, j.act, j.slope, j.y};
+    j.tr.output(out);
+  }
+}
+
+}  // namespace
+
+size_t conv_winograd_weight_floats(const Conv2dShape& s) {
+  return static_cast<size_t>(16) * round_up(s.cout, kTile) * s.cin;
+}
+
+namespace {
+
+// U = G g Gᵀ for one 3x3 kernel g (taps g(ky, kx) = g[ky·ts + kx·tx]), in double, rounded once;
+// G = [1 0 0; ½ ½ ½; ½ −½ ½; 0 0 1]. u[4r + c].
+void winograd_u(const float* g, size_t ts, size_t tx, float u[16]) {
+  double gg[4][3];
+  for (int c = 0; c < 3; ++c) {
+    const double g0 = g[c * tx], g1 = g[ts + c * tx], g2 = g[2 * ts + c * tx];
+    gg[0][c] = g0;
+    gg[1][c] = 0.5 * (g0 + g1 + g2);
+    gg[2][c] = 0.5 * (g0 - g1 + g2);
+    gg[3][c] = g2;
+  }
+  for (int r = 0; r < 4; ++r) {
+    u[4 * r + 0] = static_cast<float>(gg[r][0]);
+    u[4 * r + 1] = static_cast<float>(0.5 * (gg[r][0] + gg[r][1] + gg[r][2]));
+    u[4 * r + 2] = static_cast<float>(0.5 * (gg[r][0] - gg[r][1] + gg[r][2]));
+    u[4 * r + 3] = static_cast<float>(gg[r][2]);
+  }
+}
+
+// Both packers walk tile by tile, channel by channel, so each of the 16 U planes is written
+// as one sequential run of 12 floats per (tile, ci): conversion of the paper model's 3x3 convs
+// (0.6 GB in) is memory-bound, not scattered.
+template <class KernelOf>
+void pack_winograd(const Conv2dShape& s, KernelOf kernel_of, float* packed) {
+  const int tiles = ceil_div(s.cout, kTile);
+  const size_t plane = static_cast<size_t>(tiles) * s.cin * kTile;
+  for (int t = 0; t < tiles; ++t)
+    for (int ci = 0; ci < s.cin; ++ci) {
+      float u[kTile][16];
+      for (int i = 0; i < kTile; ++i) {
+        const int co = t * kTile + i;
+        if (co < s.cout) kernel_of(co, ci, u[i]);
+        else std::fill(u[i], u[i] + 16, 0.0f);
+      }
+      float* dst = packed + (static_cast<size_t>(t) * s.cin + ci) * kTile;
+      for (int xi = 0; xi < 16; ++xi)
+        for (int i = 0; i < kTile; ++i) dst[xi * plane + i] = u[i][xi];
+    }
+}
+
+}  // namespace
+
+void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* packed) {
+  pack_winograd(s, [&](int co, int ci, float* u) {
+    winograd_u(w + (static_cast<size_t>(co) * s.cin + ci) * 9, 3, 1, u);
+  }, packed);
+}
+
+void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* tiles12, float* packed) {
+  const size_t kdim = static_cast<size_t>(s.cin) * 9;
+  pack_winograd(s, [&](int co, int ci, float* u) {
+    // tiles12[(t·K + ci·9 + 3ky + kx)·12 + i]: taps 12 floats apart.
+    const float* g = tiles12 + ((static_cast<size_t>(co / kTile) * kdim + ci * 9) * kTile) + co % kTile;
+    winograd_u(g, 3 * kTile, kTile, u);
+  }, packed);
+}
+
+size_t conv2d_winograd_scratch_floats(const Conv2dShape& s, int threads) {
+  const int ntiles = ceil_div(s.h, 2) * ceil_div(s.w, 2);
+  return static_cast<size_t>(std::max(threads, 1)) * scratch_layout(s, tile_blocking(ntiles)).total;
+}
+
+void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u, const float* bias,
+                     const float* residual, Act act, float slope, float* y, float* scratch,
+                     ThreadPool* pool) {
+  if (s.h <= 0 || s.w <= 0 || s.cout <= 0) return;
+  const UkTable& t = detail::ukernels_for(active_isa());
+  const int threads = pool ? pool->threads() : 1;
+  WinoJob j{};
+  j.t = &t;
+  j.tr = detail::winograd_f2x3_transforms_for(t.isa);
+  j.s = s;
+  j.th = ceil_div(s.h, 2);
+  j.tw = ceil_div(s.w, 2);
+  j.ntiles = j.th * j.tw;
+  j.kc = std::min(kKc, std::max(s.cin, 1));
+  j.x = x;
+  j.u = packed_u;
+  j.bias = bias;
+  j.res = residual;
+  j.act = act;
+  j.slope = slope;
+  j.y = y;
+  j.scratch = scratch;
+  j.tbk = tile_blocking(j.ntiles);
+  j.sl = scratch_layout(s, j.tbk);
+  j.co_tiles = ceil_div(s.cout, kTile);
+  j.co_blocks = 1;
+  if (s.cin <= 0) {  // no taps: bias and activation only (conv2d_ref's empty sum)
+    for (int co = 0; co < s.cout; ++co)
+      for (size_t p = 0; p < static_cast<size_t>(s.h) * s.w; ++p) {
+        const size_t i = static_cast<size_t>(co) * s.h * s.w + p;
+        y[i] = apply_act(bias ? bias[co] : 0.0f, act, slope) + (residual ? residual[i] : 0.0f);
+      }
+    return;
+  }
+  if (threads > 1) {
+    const int want = 2 * threads;
+    if (j.tbk.blocks < want) j.co_blocks = std::min(j.co_tiles, ceil_div(want, j.tbk.blocks));
+  }
+  const int chunks = j.tbk.blocks * j.co_blocks;
+  auto body = [](void* c, int chunk, int thread) { wino_chunk(*static_cast<const WinoJob*>(c), chunk, thread); };
+  if (!pool || chunks == 1) {
+    for (int c = 0; c < chunks; ++c) body(&j, c, 0);
+    return;
+  }
+  pool->run_indexed(chunks, body, &j);
+}
+
+}  // namespace osmi::kernels

@@ -1,0 +1,57 @@
+// The transforms of conv2d_winograd (private): per-ISA builds of one plain-C++ body
+// (winograd_f2x3_transforms_impl.h), written so the compiler vectorises it at each ISA's width.
+// They only add and subtract (and apply the activation), so every variant writes the same bits
+// except for an FMA the compiler may contract in the LeakyReLU + residual epilogue; the
+// convolution's tests bound the result, not the bits.
+#pragma once
+#include <cstddef>
+
+#include "osmi/kernels/dispatch.h"
+#include "osmi/kernels/reference.h"
+
+namespace osmi::kernels::detail {
+
+inline constexpr int kWinoMaxTb = 96;  // most tiles per block (a tile-row segment is at most this)
+
+// Input transform of tiles [t0, t0 + nt) (row-major over the th x tw tile grid) and input
+// channels [ci0, ci0 + kc): V[((ξ·P + q)·kc + cl)·16 + l] for block tile 16q + l, P = ⌈nt/16⌉,
+// lanes past nt zero. `work` holds 16·(kWinoMaxTb + 2) floats.
+struct WinoInput {
+  const float* x;  // [cin][h][w]
+  int h, w, tw;
+  int t0, nt, ci0, kc;
+  float* v;
+  float* work;
+};
+// Output transform y = Aᵀ M A of tiles [t0, t0 + nt) for channels [co0, co1); M[ξ] planes `ms`
+// floats apart, each `tb` floats per channel from channel m_co0. Then + bias[co], activation,
+// + residual (nullable), into y [cout][h][w].
+struct WinoOutput {
+  const float* m;
+  size_t ms;
+  int tb, m_co0;
+  int h, w, tw;
+  int t0, nt, co0, co1;
+  const float* bias;
+  const float* res;
+  Act act;
+  float slope;
+  float* y;
+};
+
+using WinoInputFn = void (*)(const WinoInput&);
+using WinoOutputFn = void (*)(const WinoOutput&);
+struct WinoTransforms {
+  WinoInputFn input;
+  WinoOutputFn output;
+};
+
+WinoTransforms winograd_f2x3_transforms_baseline();
+#if OSMI_KERNELS_X86
+WinoTransforms winograd_f2x3_transforms__avx2();
+WinoTransforms winograd_f2x3_transforms__avx512();
+#endif
+// The variant for `isa` (the baseline where that ISA has none).
+WinoTransforms winograd_f2x3_transforms_for(Isa isa);
+
+}  // namespace osmi::kernels::detail

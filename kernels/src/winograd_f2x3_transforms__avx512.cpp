@@ -1,0 +1,6 @@
+// winograd_f2x3_transforms_impl.h compiled for AVX-512 (16 lanes).
+#include "winograd_f2x3_transforms_impl.h"
+
+namespace osmi::kernels::detail {
+WinoTransforms winograd_f2x3_transforms__avx512() { return {&wino_input_impl, &wino_output_impl}; }
+}  // namespace osmi::kernels::detail

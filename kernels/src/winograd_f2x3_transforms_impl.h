@@ -1,0 +1,184 @@
+// The body of winograd_f2x3_transforms.h, included once per ISA translation unit (internal
+// linkage there, so each copy keeps its own ISA's code). Every loop that matters runs over
+// contiguous tile columns, so it vectorises at the TU's width; the one strided access, the
+// even/odd split of an input row, is a two-element interleave the vectoriser turns into
+// permutes.
+#pragma once
+#include <algorithm>
+#include <cstring>
+
+#include "activation.h"
+#include "winograd_f2x3_transforms.h"
+
+namespace osmi::kernels::detail {
+namespace {
+
+constexpr int kWinoPanel = 16;
+
+// One input row's samples at the tile columns' odd and even positions, for tile columns
+// j = 0..n of a segment starting at tile column txa: po[j] = x(2(txa+j) − 1), pe[j] = x(2(txa+j)),
+// 0 outside [0, w) or for a row outside the image (row == nullptr).
+inline void split_row(const float* row, int w, int txa, int n, float* __restrict po, float* __restrict pe) {
+  if (!row) {
+    std::memset(po, 0, sizeof(float) * (n + 1));
+    std::memset(pe, 0, sizeof(float) * (n + 1));
+    return;
+  }
+  const int lo = txa == 0 ? 1 : 0;
+  const int hi = std::min(n, (w - 1) / 2 - txa);  // last j with 2(txa+j) < w
+  auto at = [&](int x) { return x >= 0 && x < w ? row[x] : 0.0f; };
+  for (int j = 0; j < std::min(lo, n + 1); ++j) {
+    po[j] = at(2 * (txa + j) - 1);
+    pe[j] = at(2 * (txa + j));
+  }
+  const float* __restrict src = row + 2 * txa;
+  for (int j = lo; j <= hi; ++j) {
+    po[j] = src[2 * j - 1];
+    pe[j] = src[2 * j];
+  }
+  for (int j = std::max(lo, hi + 1); j <= n; ++j) {
+    po[j] = at(2 * (txa + j) - 1);
+    pe[j] = at(2 * (txa + j));
+  }
+}
+
+void wino_input_impl(const WinoInput& a) {
+  const int h = a.h, w = a.w, tw = a.tw, kc = a.kc;
+  const int panels = (a.nt + kWinoPanel - 1) / kWinoPanel;
+  const size_t xi_stride = static_cast<size_t>(panels) * kc * kWinoPanel;
+  constexpr int kLen = kWinoMaxTb + 2;
+  float* po[4];
+  float* pe[4];
+  float* O[4];
+  float* E[4];
+  for (int i = 0; i < 4; ++i) {
+    po[i] = a.work + (2 * i) * kLen;
+    pe[i] = a.work + (2 * i + 1) * kLen;
+    O[i] = a.work + (8 + 2 * i) * kLen;
+    E[i] = a.work + (9 + 2 * i) * kLen;
+  }
+  const int ty0 = a.t0 / tw, ty1 = (a.t0 + a.nt - 1) / tw;
+  for (int cl = 0; cl < kc; ++cl) {
+    const float* xc = a.x + static_cast<size_t>(a.ci0 + cl) * h * w;
+    for (int ty = ty0; ty <= ty1; ++ty) {
+      const int txa = ty == ty0 ? a.t0 - ty * tw : 0;
+      const int txb = ty == ty1 ? a.t0 + a.nt - ty * tw : tw;  // exclusive
+      const int n = txb - txa;
+      for (int r = 0; r < 4; ++r) {
+        const int iy = 2 * ty - 1 + r;
+        split_row(iy >= 0 && iy < h ? xc + static_cast<size_t>(iy) * w : nullptr, w, txa, n, po[r], pe[r]);
+      }
+      // Row part of Bᵀ d: T0 = d0 − d2, T1 = d1 + d2, T2 = d2 − d1, T3 = d1 − d3, at odd (O) and
+      // even (E) positions.
+      {
+        const float *__restrict o0 = po[0], *__restrict o1 = po[1], *__restrict o2 = po[2], *__restrict o3 = po[3];
+        const float *__restrict e0 = pe[0], *__restrict e1 = pe[1], *__restrict e2 = pe[2], *__restrict e3 = pe[3];
+        float *__restrict O0 = O[0], *__restrict O1 = O[1], *__restrict O2 = O[2], *__restrict O3 = O[3];
+        float *__restrict E0 = E[0], *__restrict E1 = E[1], *__restrict E2 = E[2], *__restrict E3 = E[3];
+        for (int j = 0; j <= n; ++j) {
+          O0[j] = o0[j] - o2[j];
+          O1[j] = o1[j] + o2[j];
+          O2[j] = o2[j] - o1[j];
+          O3[j] = o1[j] - o3[j];
+          E0[j] = e0[j] - e2[j];
+          E1[j] = e1[j] + e2[j];
+          E2[j] = e2[j] - e1[j];
+          E3[j] = e1[j] - e3[j];
+        }
+      }
+      // Column part, tile column tx = txa + k reading T(2tx − 1 .. 2tx + 2) = O[k], E[k], O[k+1],
+      // E[k+1]: V[4i] = O[k] − O[k+1], V[4i+1] = E[k] + O[k+1], V[4i+2] = O[k+1] − E[k],
+      // V[4i+3] = E[k] − E[k+1]; written in runs that stay inside one 16-tile panel.
+      for (int k0 = 0; k0 < n;) {
+        const int tl = ty * tw + txa + k0 - a.t0;
+        const int q = tl / kWinoPanel, l = tl % kWinoPanel;
+        const int len = std::min(n - k0, kWinoPanel - l);
+        float* dst = a.v + (static_cast<size_t>(q) * kc + cl) * kWinoPanel + l;
+        for (int i = 0; i < 4; ++i) {
+          const float* __restrict e = E[i] + k0;
+          const float* __restrict o = O[i] + k0;
+          float* __restrict d0 = dst + (4 * i + 0) * xi_stride;
+          float* __restrict d1 = dst + (4 * i + 1) * xi_stride;
+          float* __restrict d2 = dst + (4 * i + 2) * xi_stride;
+          float* __restrict d3 = dst + (4 * i + 3) * xi_stride;
+          for (int k = 0; k < len; ++k) {
+            d0[k] = o[k] - o[k + 1];
+            d1[k] = e[k] + o[k + 1];
+            d2[k] = o[k + 1] - e[k];
+            d3[k] = e[k] - e[k + 1];
+          }
+        }
+        k0 += len;
+      }
+    }
+    if (a.nt % kWinoPanel) {
+      const int q = a.nt / kWinoPanel, l = a.nt % kWinoPanel;
+      for (int xi = 0; xi < 16; ++xi)
+        std::memset(a.v + xi * xi_stride + (static_cast<size_t>(q) * kc + cl) * kWinoPanel + l, 0,
+                    sizeof(float) * (kWinoPanel - l));
+    }
+  }
+}
+
+// dst[k] = act(src[k] + b) (+ r[k]), the activation a compile-time constant so the loop vectorises.
+template <Act A>
+inline void epilogue_row(const float* __restrict src, float b, float slope, const float* __restrict r,
+                         float* __restrict dst, int cnt) {
+  if (r) {
+    for (int k = 0; k < cnt; ++k) dst[k] = apply_act(src[k] + b, A, slope) + r[k];
+  } else {
+    for (int k = 0; k < cnt; ++k) dst[k] = apply_act(src[k] + b, A, slope);
+  }
+}
+
+template <Act A>
+void wino_output_act(const WinoOutput& a) {
+  const int h = a.h, w = a.w, tw = a.tw;
+  const size_t hw = static_cast<size_t>(h) * w;
+  const size_t ms = a.ms;
+  const int ty0 = a.t0 / tw, ty1 = (a.t0 + a.nt - 1) / tw;
+  float row0[2 * kWinoMaxTb], row1[2 * kWinoMaxTb];
+  for (int co = a.co0; co < a.co1; ++co) {
+    const float* mc = a.m + static_cast<size_t>(co - a.m_co0) * a.tb;
+    const float b = a.bias ? a.bias[co] : 0.0f;
+    float* yc = a.y + co * hw;
+    const float* rc = a.res ? a.res + co * hw : nullptr;
+    for (int ty = ty0; ty <= ty1; ++ty) {
+      const int txa = ty == ty0 ? a.t0 - ty * tw : 0;
+      const int txb = ty == ty1 ? a.t0 + a.nt - ty * tw : tw;
+      const int n = txb - txa;
+      const float* __restrict q = mc + (ty * tw + txa - a.t0);
+      // S0c = M0c + M1c + M2c, S1c = M1c − M2c − M3c; y[r][0] = Sr0 + Sr1 + Sr2, y[r][1] = Sr1 − Sr2 − Sr3.
+      for (int k = 0; k < n; ++k) {
+        float s0[4], s1[4];
+        for (int c = 0; c < 4; ++c) {
+          const float m0 = q[(0 + c) * ms + k], m1 = q[(4 + c) * ms + k];
+          const float m2 = q[(8 + c) * ms + k], m3 = q[(12 + c) * ms + k];
+          s0[c] = m0 + m1 + m2;
+          s1[c] = m1 - m2 - m3;
+        }
+        row0[2 * k] = s0[0] + s0[1] + s0[2];
+        row0[2 * k + 1] = s0[1] - s0[2] - s0[3];
+        row1[2 * k] = s1[0] + s1[1] + s1[2];
+        row1[2 * k + 1] = s1[1] - s1[2] - s1[3];
+      }
+      const int xa = 2 * txa, cnt = std::min(2 * txb, w) - xa;
+      for (int r = 0; r < 2 && 2 * ty + r < h; ++r) {
+        const size_t off = static_cast<size_t>(2 * ty + r) * w + xa;
+        epilogue_row<A>(r ? row1 : row0, b, a.slope, rc ? rc + off : nullptr, yc + off, cnt);
+      }
+    }
+  }
+}
+
+void wino_output_impl(const WinoOutput& a) {
+  switch (a.act) {
+    case Act::None: wino_output_act<Act::None>(a); break;
+    case Act::ReLU: wino_output_act<Act::ReLU>(a); break;
+    case Act::LeakyReLU: wino_output_act<Act::LeakyReLU>(a); break;
+    case Act::Sigmoid: wino_output_act<Act::Sigmoid>(a); break;
+  }
+}
+
+}  // namespace
+}  // namespace osmi::kernels::detail

@@ -1,0 +1,234 @@
+// conv2d_winograd (F(2x2, 3x3)) on every ISA this CPU runs, against conv2d_ref (double
+// accumulation).
+//
+// Tolerance per element, u = 2^-24. The kernel rounds U once (from double), V in three float
+// additions, each M_ξ in an in-order FMA chain over cin, and the output transform in four
+// additions. With the absolute transforms Ua = |G| |g| |G|ᵀ, Va = |Bᵀ| |d| |B| and
+// S = Σ_ξ |A|-weight(ξ) · Σ_ci Ua_ξ · Va_ξ (everything the rounded sums touch), each step errs by
+// at most (its length)·u·S to first order, so we allow
+//   |y − ref| <= 2·(cin + 10)·u·S + 2u·(|ref| + |bias| + |residual|) + 1e-30
+// (factor 2 as in conv2d_packed_test: the scalar path rounds product and sum separately).
+// S ≥ Σ|w·x|, so this is looser than the direct convolution's bound by the transforms' growth
+// (≤ 4x here), which is what Winograd costs in accuracy.
+// Also: the weight transform against hand values, output and scratch canaries, and
+// bit-identical results for 1, 2 and 3 threads.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include "osmi/kernels/conv.h"
+#include "osmi/kernels/conv_winograd.h"
+#include "osmi/kernels/dispatch.h"
+#include "osmi/kernels/reference.h"
+#include "osmi/kernels/thread_pool.h"
+#include "../common/random_floats.h"
+
+namespace k = osmi::kernels;
+
+namespace {
+
+const auto rnd = osmi::test::random_floats;
+
+std::vector<k::Isa> runnable_isas() {
+  std::vector<k::Isa> out;
+  for (k::Isa i : {k::Isa::Scalar, k::Isa::Avx2, k::Isa::Avx512, k::Isa::Neon})
+    if (k::isa_supported(i)) out.push_back(i);
+  return out;
+}
+
+struct IsaGuard {
+  explicit IsaGuard(k::Isa isa) : saved(k::active_isa()) { EXPECT_TRUE(k::set_isa(isa)); }
+  ~IsaGuard() { k::set_isa(saved); }
+  k::Isa saved;
+};
+
+constexpr float kCanary = -4321.25f;
+const double kG[4][3] = {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}};
+const double kBt[4][4] = {{1, 0, -1, 0}, {0, 1, 1, 0}, {0, -1, 1, 0}, {0, 1, 0, -1}};
+const double kAt[2][4] = {{1, 1, 1, 0}, {0, 1, -1, -1}};
+
+// |G| |g| |G|ᵀ for one 3x3 kernel.
+void abs_u(const float* g, double ua[16]) {
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) {
+      double s = 0;
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) s += std::fabs(kG[r][a]) * std::fabs(g[3 * a + b]) * std::fabs(kG[c][b]);
+      ua[4 * r + c] = s;
+    }
+}
+
+struct Case {
+  k::Conv2dShape s;
+  k::Act act;
+  bool bias, residual;
+};
+
+void check(const Case& c, k::ThreadPool* pool) {
+  const k::Conv2dShape& s = c.s;
+  ASSERT_TRUE(k::conv_winograd_applies(s));
+  const int h = s.h, w = s.w;
+  const size_t hw = size_t(h) * w;
+  auto x = rnd(size_t(s.cin) * hw, 11 + s.cin);
+  auto wt = rnd(size_t(s.cout) * s.cin * 9, 12 + s.cout);
+  auto b = rnd(s.cout, 13);
+  auto r = rnd(size_t(s.cout) * hw, 14);
+  std::vector<float> packed(k::conv_winograd_weight_floats(s));
+  k::pack_conv_weight_winograd(s, wt.data(), packed.data());
+  const int threads = pool ? pool->threads() : 1;
+  const size_t sn = k::conv2d_winograd_scratch_floats(s, threads);
+  std::vector<float> scratch(sn + 64, kCanary);
+  const size_t yn = size_t(s.cout) * hw;
+  std::vector<float> y(yn + 64, kCanary), ref(yn);
+  const float* bias = c.bias ? b.data() : nullptr;
+  const float* res = c.residual ? r.data() : nullptr;
+  k::conv2d_winograd(s, x.data(), packed.data(), bias, res, c.act, 0.1f, y.data(), scratch.data(), pool);
+  k::conv2d_ref(s, x.data(), wt.data(), bias, res, c.act, 0.1f, ref.data());
+  for (size_t i = sn; i < scratch.size(); ++i) ASSERT_EQ(scratch[i], kCanary) << "scratch overrun";
+  for (size_t i = yn; i < y.size(); ++i) ASSERT_EQ(y[i], kCanary) << "output overrun";
+
+  // Va for every (ci, tile), Ua for every (co, ci).
+  const int th = (h + 1) / 2, tw = (w + 1) / 2;
+  std::vector<double> va(size_t(s.cin) * th * tw * 16), ua(size_t(s.cout) * s.cin * 16);
+  for (int ci = 0; ci < s.cin; ++ci)
+    for (int ty = 0; ty < th; ++ty)
+      for (int tx = 0; tx < tw; ++tx) {
+        double d[4][4];
+        for (int i = 0; i < 4; ++i)
+          for (int j = 0; j < 4; ++j) {
+            const int iy = 2 * ty - 1 + i, ix = 2 * tx - 1 + j;
+            d[i][j] = iy >= 0 && iy < h && ix >= 0 && ix < w ? std::fabs(x[ci * hw + size_t(iy) * w + ix]) : 0;
+          }
+        double* out = &va[((size_t(ci) * th + ty) * tw + tx) * 16];
+        for (int p = 0; p < 4; ++p)
+          for (int q = 0; q < 4; ++q) {
+            double sum = 0;
+            for (int i = 0; i < 4; ++i)
+              for (int j = 0; j < 4; ++j) sum += std::fabs(kBt[p][i]) * d[i][j] * std::fabs(kBt[q][j]);
+            out[4 * p + q] = sum;
+          }
+      }
+  for (int co = 0; co < s.cout; ++co)
+    for (int ci = 0; ci < s.cin; ++ci) abs_u(&wt[(size_t(co) * s.cin + ci) * 9], &ua[(size_t(co) * s.cin + ci) * 16]);
+
+  const double u = std::ldexp(1.0, -24);
+  int bad = 0;
+  for (int o = 0; o < s.cout; ++o)
+    for (int oy = 0; oy < h; ++oy)
+      for (int ox = 0; ox < w; ++ox) {
+        const int ty = oy / 2, tx = ox / 2, a = oy % 2, bb = ox % 2;
+        double sum = 0;
+        for (int xi = 0; xi < 16; ++xi) {
+          const double coef = std::fabs(kAt[a][xi / 4]) * std::fabs(kAt[bb][xi % 4]);
+          if (coef == 0) continue;
+          double m = 0;
+          for (int ci = 0; ci < s.cin; ++ci)
+            m += ua[(size_t(o) * s.cin + ci) * 16 + xi] * va[((size_t(ci) * th + ty) * tw + tx) * 16 + xi];
+          sum += coef * m;
+        }
+        const size_t idx = (size_t(o) * h + oy) * w + ox;
+        const double rv = ref[idx], got = y[idx];
+        const double tol = 2.0 * (s.cin + 10) * u * sum +
+                           2 * u * (std::fabs(rv) + (c.bias ? std::fabs(b[o]) : 0) +
+                                    (c.residual ? std::fabs(r[idx]) : 0)) + 1e-30;
+        if (!(std::fabs(got - rv) <= tol) && bad++ < 5)
+          ADD_FAILURE() << k::isa_name(k::active_isa()) << " cin" << s.cin << " " << h << "x" << w
+                        << " cout" << s.cout << " at [" << o << "][" << oy << "][" << ox << "] got "
+                        << got << " ref " << rv << " tol " << tol;
+      }
+  EXPECT_EQ(bad, 0);
+}
+
+// Odd and even sizes (partial last tile row / column), tile blocks spanning tile rows and
+// several blocks, 1 and several 128-channel K blocks, channel counts around the 12-row tile and
+// past one 192-channel M pass, a single pixel, a single row or column.
+const Case kCases[] = {
+    {{3, 13, 17, 5, 3, 1}, k::Act::LeakyReLU, true, false},
+    {{1, 1, 1, 1, 3, 1}, k::Act::None, true, true},
+    {{2, 1, 9, 13, 3, 1}, k::Act::ReLU, true, false},
+    {{2, 10, 1, 13, 3, 1}, k::Act::LeakyReLU, false, true},
+    {{8, 2, 40, 16, 3, 1}, k::Act::None, true, false},          // 20 tiles in one row
+    {{61, 11, 10, 24, 3, 1}, k::Act::LeakyReLU, true, true},    // 30 tiles, 6 per row
+    {{130, 15, 20, 26, 3, 1}, k::Act::LeakyReLU, true, true},   // 80 tiles, cin > 128
+    {{10, 30, 31, 37, 3, 1}, k::Act::LeakyReLU, true, true},    // 240 tiles: 4 blocks
+    {{20, 9, 13, 200, 3, 1}, k::Act::LeakyReLU, true, true},    // cout 200: two M passes
+    {{5, 6, 7, 3, 3, 1}, k::Act::Sigmoid, true, true},
+    {{257, 5, 6, 13, 3, 1}, k::Act::LeakyReLU, true, false},    // three K blocks
+};
+
+}  // namespace
+
+TEST(Conv2dWinograd, AppliesToThreeByThreeStrideOne) {
+  EXPECT_TRUE(k::conv_winograd_applies({4, 8, 8, 4, 3, 1}));
+  EXPECT_FALSE(k::conv_winograd_applies({4, 8, 8, 4, 3, 2}));
+  EXPECT_FALSE(k::conv_winograd_applies({4, 8, 8, 4, 1, 1}));
+}
+
+TEST(Conv2dWinograd, WeightTransformIsGgGtInTiles) {
+  // One kernel, all ones: G g Gᵀ = (G 1)(G 1)ᵀ with G·[1 1 1] = [1, 1.5, 0.5, 1].
+  const k::Conv2dShape s{2, 4, 4, 14, 3, 1};  // cout 14: two tiles, the second with 2 rows
+  std::vector<float> w(14 * 2 * 9, 0.0f);
+  for (int i = 0; i < 9; ++i) w[(13 * 2 + 1) * 9 + i] = 1.0f;  // co 13, ci 1
+  ASSERT_EQ(k::conv_winograd_weight_floats(s), size_t(16 * 24 * 2));
+  std::vector<float> p(k::conv_winograd_weight_floats(s), -1);
+  k::pack_conv_weight_winograd(s, w.data(), p.data());
+  const double gv[4] = {1, 1.5, 0.5, 1};
+  for (int xi = 0; xi < 16; ++xi)
+    for (int t = 0; t < 2; ++t)
+      for (int ci = 0; ci < 2; ++ci)
+        for (int i = 0; i < 12; ++i) {
+          const int co = 12 * t + i;
+          const float want = co == 13 && ci == 1 ? float(gv[xi / 4] * gv[xi % 4]) : 0.0f;
+          EXPECT_EQ(p[((xi * 2 + t) * 2 + ci) * 12 + i], want) << xi << " " << co << " " << ci;
+        }
+}
+
+TEST(Conv2dWinograd, EveryIsaMatchesReference) {
+  for (k::Isa isa : runnable_isas()) {
+    IsaGuard guard(isa);
+    for (const Case& c : kCases) check(c, nullptr);
+  }
+}
+
+TEST(Conv2dWinograd, EveryIsaMatchesReferenceThreaded) {
+  k::ThreadPool pool({3, 20});
+  for (k::Isa isa : runnable_isas()) {
+    IsaGuard guard(isa);
+    for (const Case& c : kCases) check(c, &pool);
+  }
+}
+
+TEST(Conv2dWinograd, ResultIsBitIdenticalForAnyThreadCount) {
+  const k::Conv2dShape s{140, 23, 29, 50, 3, 1};  // 180 tiles: 3 blocks; 2 K blocks
+  auto x = rnd(size_t(s.cin) * s.h * s.w, 7), w = rnd(size_t(s.cout) * s.cin * 9, 8), b = rnd(s.cout, 9);
+  std::vector<float> packed(k::conv_winograd_weight_floats(s));
+  k::pack_conv_weight_winograd(s, w.data(), packed.data());
+  const size_t yn = size_t(s.cout) * s.h * s.w;
+  for (k::Isa isa : runnable_isas()) {
+    IsaGuard guard(isa);
+    std::vector<float> y0(yn), scratch0(k::conv2d_winograd_scratch_floats(s, 1));
+    k::conv2d_winograd(s, x.data(), packed.data(), b.data(), nullptr, k::Act::LeakyReLU, 0.1f,
+                       y0.data(), scratch0.data(), nullptr);
+    for (int threads : {1, 2, 3}) {
+      k::ThreadPool pool({threads, 20});
+      std::vector<float> y(yn), scratch(k::conv2d_winograd_scratch_floats(s, threads));
+      k::conv2d_winograd(s, x.data(), packed.data(), b.data(), nullptr, k::Act::LeakyReLU, 0.1f,
+                         y.data(), scratch.data(), &pool);
+      EXPECT_EQ(std::memcmp(y.data(), y0.data(), yn * sizeof(float)), 0)
+          << k::isa_name(isa) << " threads " << threads;
+    }
+  }
+}
+
+TEST(Conv2dWinograd, TransformFromRowTilesEqualsFromRowMajor) {
+  const k::Conv2dShape s{7, 1, 1, 29, 3, 1};  // cout 29: a partial third tile
+  auto w = rnd(size_t(s.cout) * s.cin * 9, 21);
+  std::vector<float> tiles(k::conv_weight_floats(s));
+  k::pack_conv_weight(s, w.data(), tiles.data());
+  std::vector<float> a(k::conv_winograd_weight_floats(s), 1.0f), b(a.size(), 2.0f);
+  k::pack_conv_weight_winograd(s, w.data(), a.data());
+  k::pack_conv_weight_winograd_from_tiles(s, tiles.data(), b.data());
+  EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(float)), 0);
+}
