@@ -55,23 +55,30 @@ TileBlocking tile_blocking(int ntiles) {
   return {tb, ceil_div(ntiles, tb)};
 }
 
-// Per-thread scratch, in floats, each part a multiple of 16 floats (64-byte aligned offsets).
+// Scratch, in floats, each part a multiple of 16 floats (64-byte aligned offsets): a shared V
+// (shared_v) at the start, then one slice of `total` floats per thread.
 struct ScratchLayout {
   bool keep_v;     // V of all K blocks kept (see kVKeepBytes)
+  // A single tile block split over channel chunks on several threads: the threads transform V
+  // once into the shared region (each a share of the input channels), then every chunk reads it,
+  // instead of each chunk transforming all of it again (the fusion's 15x20 convs at 2 threads).
+  bool shared_v;
+  size_t shared;   // floats of the shared region (0 unless shared_v)
   size_t v_block;  // floats of one K block's V: 16 · tb · kc
-  size_t v, m, work, total;
+  size_t v, m, work, total;  // per-thread offsets and slice size
 };
-ScratchLayout scratch_layout(const Conv2dShape& s, const TileBlocking& tbk) {
+ScratchLayout scratch_layout(const Conv2dShape& s, const TileBlocking& tbk, int threads) {
   const int cs = std::min(round_up(s.cout, kTile), kCoSubTiles * kTile);
   const int kc = std::min(kKc, std::max(s.cin, 1));
   const int kblocks = ceil_div(std::max(s.cin, 1), kc);
   ScratchLayout l;
   l.v_block = static_cast<size_t>(16) * tbk.tb * kc;
-  l.keep_v = kblocks > 1 || ceil_div(s.cout, kTile) > kCoSubTiles
-                 ? l.v_block * kblocks * sizeof(float) <= kVKeepBytes
-                 : true;
+  const bool fits = l.v_block * kblocks * sizeof(float) <= kVKeepBytes;
+  l.keep_v = kblocks > 1 || ceil_div(s.cout, kTile) > kCoSubTiles ? fits : true;
+  l.shared_v = threads > 1 && tbk.blocks == 1 && ceil_div(s.cout, kTile) > 1 && fits;
+  l.shared = l.shared_v ? l.v_block * kblocks : 0;
   l.v = 0;
-  l.m = l.v + l.v_block * (l.keep_v ? kblocks : 1);
+  l.m = l.v + (l.shared_v ? 0 : l.v_block * (l.keep_v ? kblocks : 1));
   l.work = l.m + static_cast<size_t>(16) * cs * tbk.tb;
   l.total = l.work + static_cast<size_t>(round_up(16 * (kMaxSingleTb + 2), 16));
   return l;
@@ -93,6 +100,7 @@ struct WinoJob {
   ScratchLayout sl;
   TileBlocking tbk;
   int co_tiles, co_blocks;
+  int v_shares;  // shared_v: input-channel shares of the transform phase
 };
 
 void wino_chunk(const WinoJob& j, int chunk, int thread) {
@@ -102,7 +110,7 @@ void wino_chunk(const WinoJob& j, int chunk, int thread) {
   const int ct_begin = static_cast<int>(int64_t(j.co_tiles) * cbi / j.co_blocks);
   const int ct_end = static_cast<int>(int64_t(j.co_tiles) * (cbi + 1) / j.co_blocks);
   if (nt <= 0 || ct_begin >= ct_end) return;
-  float* base = j.scratch + j.sl.total * thread;
+  float* base = j.scratch + j.sl.shared + j.sl.total * thread;
   float* m = base + j.sl.m;
   const int tb = j.tbk.tb;
   const int panels = ceil_div(nt, kPanel);
@@ -110,15 +118,20 @@ void wino_chunk(const WinoJob& j, int chunk, int thread) {
   const int cin = j.s.cin, cout = j.s.cout;
   const size_t ms = static_cast<size_t>(std::min(round_up(cout, kTile), kCoSubTiles * kTile)) * tb;
 
-  detail::WinoInput in{j.x, j.s.h, j.s.w, j.tw, t0, nt, 0, 0, nullptr, base + j.sl.work};
-  auto v_of = [&](int kb) { return base + j.sl.v + (j.sl.keep_v ? kb : 0) * j.sl.v_block; };
+  detail::WinoInput in{j.x, j.s.h, j.s.w, j.tw, t0, nt, 0, 0, 0, 0, nullptr, base + j.sl.work};
+  auto v_of = [&](int kb) {
+    if (j.sl.shared_v) return j.scratch + kb * j.sl.v_block;
+    return base + j.sl.v + (j.sl.keep_v ? kb : 0) * j.sl.v_block;
+  };
   auto transform = [&](int ci0) {
     in.ci0 = ci0;
     in.kc = std::min(j.kc, cin - ci0);
+    in.cl0 = 0;
+    in.cl1 = in.kc;
     in.v = v_of(ci0 / j.kc);
     j.tr.input(in);
   };
-  if (j.sl.keep_v)
+  if (j.sl.keep_v && !j.sl.shared_v)
     for (int ci0 = 0; ci0 < cin; ci0 += j.kc) transform(ci0);
 
   const int subs = (kTile + t.mr_max - 1) / t.mr_max;  // kernel calls per channel tile
@@ -132,7 +145,7 @@ void wino_chunk(const WinoJob& j, int chunk, int thread) {
     const int cs0 = cs * kTile;
     for (int ci0 = 0; ci0 < cin; ci0 += j.kc) {
       const int kc = std::min(j.kc, cin - ci0);
-      if (!j.sl.keep_v) transform(ci0);
+      if (!j.sl.keep_v && !j.sl.shared_v) transform(ci0);
       const float* v = v_of(ci0 / j.kc);
       g.kc = kc;
       g.b_panel = static_cast<size_t>(kc) * kPanel;
@@ -240,7 +253,9 @@ void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* til
 
 size_t conv2d_winograd_scratch_floats(const Conv2dShape& s, int threads) {
   const int ntiles = ceil_div(s.h, 2) * ceil_div(s.w, 2);
-  return static_cast<size_t>(std::max(threads, 1)) * scratch_layout(s, tile_blocking(ntiles)).total;
+  const int th = std::max(threads, 1);
+  const ScratchLayout l = scratch_layout(s, tile_blocking(ntiles), th);
+  return l.shared + static_cast<size_t>(th) * l.total;
 }
 
 void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u, const float* bias,
@@ -266,7 +281,7 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
   j.y = y;
   j.scratch = scratch;
   j.tbk = tile_blocking(j.ntiles);
-  j.sl = scratch_layout(s, j.tbk);
+  j.sl = scratch_layout(s, j.tbk, threads);
   j.co_tiles = ceil_div(s.cout, kTile);
   j.co_blocks = 1;
   if (s.cin <= 0) {  // no taps: bias and activation only (conv2d_ref's empty sum)
@@ -286,6 +301,29 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
   if (!pool || chunks == 1) {
     for (int c = 0; c < chunks; ++c) body(&j, c, 0);
     return;
+  }
+  if (j.sl.shared_v) {
+    // Phase 1: the input channels in 2·threads shares, each transformed into the shared V.
+    j.v_shares = std::min(s.cin, 2 * threads);
+    auto transform_share = [](void* c, int share, int thread) {
+      const WinoJob& jj = *static_cast<const WinoJob*>(c);
+      const int parts = jj.v_shares;
+      const int c0 = static_cast<int>(int64_t(jj.s.cin) * share / parts);
+      const int c1 = static_cast<int>(int64_t(jj.s.cin) * (share + 1) / parts);
+      float* work = jj.scratch + jj.sl.shared + jj.sl.total * thread + jj.sl.work;
+      detail::WinoInput in{jj.x, jj.s.h, jj.s.w, jj.tw, 0, jj.ntiles, 0, 0, 0, 0, nullptr, work};
+      for (int ci = c0; ci < c1;) {
+        const int kb = ci / jj.kc;
+        in.ci0 = kb * jj.kc;
+        in.kc = std::min(jj.kc, jj.s.cin - in.ci0);
+        in.cl0 = ci - in.ci0;
+        in.cl1 = std::min(c1, in.ci0 + in.kc) - in.ci0;
+        in.v = jj.scratch + kb * jj.sl.v_block;
+        jj.tr.input(in);
+        ci = in.ci0 + in.cl1;
+      }
+    };
+    pool->run_indexed(j.v_shares, transform_share, &j);
   }
   pool->run_indexed(chunks, body, &j);
 }

@@ -13,13 +13,14 @@ namespace osmi::kernels::detail {
 
 inline constexpr int kWinoMaxTb = 96;  // most tiles per block (a tile-row segment is at most this)
 
-// Input transform of tiles [t0, t0 + nt) (row-major over the th x tw tile grid) and input
-// channels [ci0, ci0 + kc): V[((ξ·P + q)·kc + cl)·16 + l] for block tile 16q + l, P = ⌈nt/16⌉,
-// lanes past nt zero. `work` holds 16·(kWinoMaxTb + 2) floats.
+// Input transform of tiles [t0, t0 + nt) (row-major over the th x tw tile grid) and the input
+// channels ci0 + [cl0, cl1) of the K block of kc channels from ci0:
+// V[((ξ·P + q)·kc + cl)·16 + l] for block tile 16q + l, P = ⌈nt/16⌉, lanes past nt zero.
+// `work` holds 16·(kWinoMaxTb + 2) floats.
 struct WinoInput {
   const float* x;  // [cin][h][w]
   int h, w, tw;
-  int t0, nt, ci0, kc;
+  int t0, nt, ci0, kc, cl0, cl1;
   float* v;
   float* work;
 };

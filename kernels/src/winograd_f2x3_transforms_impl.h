@@ -58,7 +58,7 @@ void wino_input_impl(const WinoInput& a) {
     E[i] = a.work + (9 + 2 * i) * kLen;
   }
   const int ty0 = a.t0 / tw, ty1 = (a.t0 + a.nt - 1) / tw;
-  for (int cl = 0; cl < kc; ++cl) {
+  for (int cl = a.cl0; cl < a.cl1; ++cl) {
     const float* xc = a.x + static_cast<size_t>(a.ci0 + cl) * h * w;
     for (int ty = ty0; ty <= ty1; ++ty) {
       const int txa = ty == ty0 ? a.t0 - ty * tw : 0;

@@ -201,7 +201,9 @@ TEST(Conv2dWinograd, EveryIsaMatchesReferenceThreaded) {
 }
 
 TEST(Conv2dWinograd, ResultIsBitIdenticalForAnyThreadCount) {
-  const k::Conv2dShape s{140, 23, 29, 50, 3, 1};  // 180 tiles: 3 blocks; 2 K blocks
+  // 180 tiles: 2 tile blocks; and 80 tiles: one block whose V the threads transform together
+  // (shared), over 2 K blocks.
+  for (const k::Conv2dShape& s : {k::Conv2dShape{140, 23, 29, 50, 3, 1}, k::Conv2dShape{300, 15, 20, 40, 3, 1}}) {
   auto x = rnd(size_t(s.cin) * s.h * s.w, 7), w = rnd(size_t(s.cout) * s.cin * 9, 8), b = rnd(s.cout, 9);
   std::vector<float> packed(k::conv_winograd_weight_floats(s));
   k::pack_conv_weight_winograd(s, w.data(), packed.data());
@@ -217,8 +219,9 @@ TEST(Conv2dWinograd, ResultIsBitIdenticalForAnyThreadCount) {
       k::conv2d_winograd(s, x.data(), packed.data(), b.data(), nullptr, k::Act::LeakyReLU, 0.1f,
                          y.data(), scratch.data(), &pool);
       EXPECT_EQ(std::memcmp(y.data(), y0.data(), yn * sizeof(float)), 0)
-          << k::isa_name(isa) << " threads " << threads;
+          << k::isa_name(isa) << " threads " << threads << " cin " << s.cin;
     }
+  }
   }
 }
 
