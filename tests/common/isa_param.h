@@ -18,6 +18,15 @@ inline std::vector<kernels::Isa> supported_isas() {
   return out;
 }
 
+// Forces `isa` for a scope (a test body looping over supported_isas()), restoring the previous one.
+struct IsaGuard {
+  explicit IsaGuard(kernels::Isa isa) : saved(kernels::active_isa()) { EXPECT_TRUE(kernels::set_isa(isa)); }
+  ~IsaGuard() { kernels::set_isa(saved); }
+  IsaGuard(const IsaGuard&) = delete;
+  IsaGuard& operator=(const IsaGuard&) = delete;
+  kernels::Isa saved;
+};
+
 inline std::string isa_param_name(const ::testing::TestParamInfo<kernels::Isa>& info) {
   return kernels::isa_name(info.param);
 }

@@ -23,6 +23,7 @@
 #include "osmi/kernels/dispatch.h"
 #include "osmi/kernels/reference.h"
 #include "osmi/kernels/thread_pool.h"
+#include "../common/isa_param.h"
 #include "../common/random_floats.h"
 
 namespace k = osmi::kernels;
@@ -31,18 +32,8 @@ namespace {
 
 const auto rnd = osmi::test::random_floats;
 
-std::vector<k::Isa> runnable_isas() {
-  std::vector<k::Isa> out;
-  for (k::Isa i : {k::Isa::Scalar, k::Isa::Avx2, k::Isa::Avx512, k::Isa::Neon})
-    if (k::isa_supported(i)) out.push_back(i);
-  return out;
-}
-
-struct IsaGuard {
-  explicit IsaGuard(k::Isa isa) : saved(k::active_isa()) { EXPECT_TRUE(k::set_isa(isa)); }
-  ~IsaGuard() { k::set_isa(saved); }
-  k::Isa saved;
-};
+const auto runnable_isas = osmi::test::supported_isas;
+using osmi::test::IsaGuard;
 
 constexpr float kCanary = -4321.25f;
 const double kG[4][3] = {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}};

@@ -18,6 +18,7 @@
 #include "osmi/kernels/gemm.h"
 #include "osmi/kernels/reference.h"
 #include "osmi/kernels/thread_pool.h"
+#include "../common/isa_param.h"
 
 namespace k = osmi::kernels;
 
@@ -31,18 +32,8 @@ std::vector<float> rnd(size_t n, uint32_t seed, float lo = -1, float hi = 1) {
   return v;
 }
 
-std::vector<k::Isa> runnable_isas() {
-  std::vector<k::Isa> out;
-  for (k::Isa i : {k::Isa::Scalar, k::Isa::Avx2, k::Isa::Avx512, k::Isa::Neon})
-    if (k::isa_supported(i)) out.push_back(i);
-  return out;
-}
-
-struct IsaGuard {
-  explicit IsaGuard(k::Isa isa) : saved(k::active_isa()) { EXPECT_TRUE(k::set_isa(isa)); }
-  ~IsaGuard() { k::set_isa(saved); }
-  k::Isa saved;
-};
+const auto runnable_isas = osmi::test::supported_isas;
+using osmi::test::IsaGuard;
 
 struct Case {
   int m, n, k;

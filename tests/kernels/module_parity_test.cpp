@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include "osmi/kernels/conv_winograd.h"
+#include "osmi/kernels/dispatch.h"
 #include "osmi/kernels/reference.h"
 #include "safetensors.h"
 
@@ -165,6 +167,23 @@ TEST(ModuleParity, Conv2dBatchNormLeakyReluWithBnFoldedHere) {
     k::conv2d_ref(s, x.data(), w.data(), bias.data(), nullptr, k::Act::LeakyReLU,
                   float(g.d("slope")), y.data());
     expect_close(g, y, ref);
+    // The runtime's default for 3x3 stride 1, Winograd F(2x2, 3x3), against PyTorch at the same
+    // per-module tolerance, on every ISA this CPU runs.
+    if (k::conv_winograd_applies(s)) {
+      std::vector<float> u(k::conv_winograd_weight_floats(s));
+      k::pack_conv_weight_winograd(s, w.data(), u.data());
+      std::vector<float> scratch(k::conv2d_winograd_scratch_floats(s, 1));
+      const k::Isa saved = k::active_isa();
+      for (k::Isa isa : {k::Isa::Scalar, k::Isa::Avx2, k::Isa::Avx512, k::Isa::Neon}) {
+        if (!k::set_isa(isa)) continue;
+        SCOPED_TRACE(std::string("winograd ") + k::isa_name(isa));
+        std::vector<float> yw(ref.size(), -1.0f);
+        k::conv2d_winograd(s, x.data(), u.data(), bias.data(), nullptr, k::Act::LeakyReLU,
+                           float(g.d("slope")), yw.data(), scratch.data(), nullptr);
+        expect_close(g, yw, ref);
+      }
+      k::set_isa(saved);
+    }
   }
 }
 
