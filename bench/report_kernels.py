@@ -36,7 +36,7 @@ def rates(doc):
         g = b["GFLOPS"]
         if threads == 1:
             g = g * b["real_time"] / b["cpu_time"]
-        isa = "avx2" if "/ours_avx2/" in b["name"] else "avx512"
+        isa = "avx2" if "/ours_avx2/" in b["name"] or "/ours_winograd_avx2/" in b["name"] else "avx512"
         peak1 = PEAK[isa] or b["peak_GFLOPS"] / max(threads, 1)
         best, peak, count = out.get(name, (0.0, peak1 * threads, b.get("count", 1)))
         out[name] = (max(best, g), peak, count)
@@ -49,24 +49,31 @@ def split(name):
     return fam, impl, shape, int(thr.split(":")[1])
 
 
-def table(r, family, peers, base="ours_avx512"):
+def table(r, family, peers, base="ours_avx512", wino=False):
+    """wino: also the Winograd rows (conv_bench's ours_winograd_*), whose GF/s count the direct
+    convolution's FLOPs (effective rates: the Winograd path multiplies 4/9 as often), so their
+    "% peak" can pass 100%."""
     rows = collections.OrderedDict()
     for name, (g, peak, count) in r.items():
         fam, impl, shape, t = split(name)
         if fam != family:
             continue
         rows.setdefault((shape, t), {})[impl] = (g, peak, count)
-    impls = [base, "ours_avx2"] + peers
-    head = ["shape", "thr"] + [f"{i} GF/s" for i in impls] + [f"ours/{p}" for p in peers] + \
-           ["ours % peak", "avx2 % avx2-peak"]
+    w512, w2 = "ours_winograd_avx512", "ours_winograd_avx2"
+    impls = [base] + ([w512] if wino else []) + ["ours_avx2"] + ([w2] if wino else []) + peers
+    ratios = [(base, p) for p in peers] + ([(w512, p) for p in peers] + [(w512, base)] if wino else [])
+    head = ["shape", "thr"] + [f"{i} GF/s" for i in impls] + [f"{a.replace('ours_', '').replace('_avx512', '') if a != base else 'ours'}/{b if b != base else 'direct'}" for a, b in ratios] + \
+           ["ours % peak"] + (["winograd % peak (effective)"] if wino else []) + ["avx2 % avx2-peak"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for (shape, t), d in rows.items():
         cells = [shape, str(t)]
         for i in impls:
             cells.append(f"{d[i][0]:.1f}" if i in d else "—")
-        for p in peers:
-            cells.append(f"{d[base][0] / d[p][0]:.2f}×" if base in d and p in d else "—")
+        for a, b in ratios:
+            cells.append(f"{d[a][0] / d[b][0]:.2f}×" if a in d and b in d else "—")
         cells.append(f"{100 * d[base][0] / d[base][1]:.0f}%" if base in d else "—")
+        if wino:
+            cells.append(f"{100 * d[w512][0] / d[w512][1]:.0f}%" if w512 in d else "—")
         cells.append(f"{100 * d['ours_avx2'][0] / d['ours_avx2'][1]:.0f}%" if "ours_avx2" in d else "—")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines), rows
@@ -112,11 +119,14 @@ def main():
     ]
     t, grows = table(rg, "gemm", ["onednn", "openblas", "eigen"])
     md += [t, ""]
-    md += ["## Convolutions at 480×640 (LeakyReLU fused; `count` = occurrences per DarkNet / fusion branch)", ""]
-    t, crows = table(rc, "conv", ["opencv"])
+    md += ["## Convolutions at 480×640 (LeakyReLU fused; `count` = occurrences per DarkNet / fusion branch)", "",
+           "`ours` is the direct implicit-GEMM convolution, `winograd` the F(2×2, 3×3) one the runtime uses for "
+           "3×3 stride-1 convs by default; its GF/s and % peak are effective (the direct convolution's FLOPs "
+           "over its time: it multiplies 4/9 as often, so it can pass 100%).", ""]
+    t, crows = table(rc, "conv", ["opencv"], wino=True)
     md += [t, ""]
     md += ["## Darknet-53 backbone (52 convs, 480×640), ours vs OpenCV DNN readNetFromDarknet", ""]
-    t, brows = table(rc, "backbone", ["opencv"])
+    t, brows = table(rc, "backbone", ["opencv"], wino=True)
     md += [t, ""]
     with open(out_md, "w") as f:
         f.write("\n".join(md) + "\n")
