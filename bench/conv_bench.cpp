@@ -202,7 +202,7 @@ void bm_backbone_ours(benchmark::State& st, int threads, bool wino = false) {
   size_t max_act = 0, max_scratch = 0;
   for (size_t i = 0; i < bb.layers.size(); ++i) {
     const auto& s = bb.layers[i].s;
-    const bool w3 = wino && k::conv_winograd_applies(s);
+    const bool w3 = wino && k::conv_winograd_pays(s);
     packed.emplace_back(w3 ? k::conv_winograd_weight_floats(s) : k::conv_weight_floats(s));
     if (w3) k::pack_conv_weight_winograd(s, bb.w[i].data(), packed.back().data());
     else k::pack_conv_weight(s, bb.w[i].data(), packed.back().data());
@@ -219,7 +219,7 @@ void bm_backbone_ours(benchmark::State& st, int threads, bool wino = false) {
   k::ThreadPool pool({threads, 50});
   auto conv = [&](size_t i, const float* x, const float* res, float* y) {
     const k::Conv2dShape& s = bb.layers[i].s;
-    if (wino && k::conv_winograd_applies(s))
+    if (wino && k::conv_winograd_pays(s))
       k::conv2d_winograd(s, x, packed[i].data(), bb.b[i].data(), res, k::Act::LeakyReLU, 0.1f, y,
                          scratch.data(), &pool);
     else

@@ -293,7 +293,10 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
     return;
   }
   if (threads > 1) {
-    const int want = 2 * threads;
+    // At least 4 chunks per thread, splitting channels where the tile blocks are fewer: dn8's
+    // 300 tiles are 5 blocks, 3 + 2 on 2 threads without the split (each channel chunk then
+    // transforms its block's V again: ~1/cout of the work).
+    const int want = 4 * threads;
     if (j.tbk.blocks < want) j.co_blocks = std::min(j.co_tiles, ceil_div(want, j.tbk.blocks));
   }
   const int chunks = j.tbk.blocks * j.co_blocks;

@@ -361,7 +361,9 @@ Status CpuBackend::convert_weights(const fb::Op& op, bool reference) {
     switch (op.options_type()) {
       case fb::OpOptions::Conv2dOptions: {
         const auto& o = *op.options_as_Conv2dOptions();
-        layout[0] = winograd_ && o.kernel() == 3 && o.stride() == 1 ? Layout::kWinograd : Layout::kConv;
+        const int x0 = op.inputs()->Get(0);
+        const k::Conv2dShape s{dim_of(*model_, x0, 0), 1, 1, 1, o.kernel(), o.stride()};  // cin, k, stride
+        layout[0] = winograd_ && k::conv_winograd_pays(s) ? Layout::kWinograd : Layout::kConv;
         break;
       }
       case fb::OpOptions::LinearOptions: layout[0] = Layout::kGemm; break;
@@ -492,7 +494,7 @@ Step CpuBackend::bind(const fb::Op& op) {
       const auto& o = *op.options_as_Conv2dOptions();
       const k::Conv2dShape s{dim(x0, 0), dim(x0, 1), dim(x0, 2),
                              dim(op.weights()->Get(0), 0), o.kernel(), o.stride()};
-      const bool wino = winograd_ && k::conv_winograd_applies(s);
+      const bool wino = winograd_ && k::conv_winograd_pays(s);
       float* sc = opt_scratch(op, wino ? k::conv2d_winograd_scratch_floats(s, threads_)
                                        : k::conv2d_scratch_floats(s, threads_), &extra);
       return Step{PConvStep{s, in(op, 0), wino ? wwino(op, 0) : wc(op, 0), w(op, 1),

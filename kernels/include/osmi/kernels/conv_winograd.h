@@ -23,6 +23,10 @@ class ThreadPool;
 
 // The shapes conv2d_winograd runs: 3x3, stride 1 (padding 1).
 inline bool conv_winograd_applies(const Conv2dShape& s) { return s.k == 3 && s.stride == 1; }
+// The shapes where it beats conv2d_packed (what the runtime picks): with fewer than 16 input
+// channels each of the 16 GEMMs is a K <= 15 micro-kernel call per tile, mostly prologue and
+// epilogue (DarkNet's first conv, 3 -> 32: 0.98x at 1 thread, 0.69x at 2, measured).
+inline bool conv_winograd_pays(const Conv2dShape& s) { return conv_winograd_applies(s) && s.cin >= 16; }
 
 size_t conv_winograd_weight_floats(const Conv2dShape& s);  // 16 · round_up(cout, 12) · cin
 void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* packed);  // w [cout][cin][3][3]
