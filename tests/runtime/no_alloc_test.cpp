@@ -112,11 +112,16 @@ long count_allocations(const std::function<void()>& body) {
 std::vector<uint8_t> all_ops_model(bool packed) {
   GraphBuilder g(21);
   const int img = g.input("img", {3, 8, 8});
-  const int c1 = g.conv2d("conv1", img, 8, 3, 2, fb::Activation::LeakyReLU);   // [8,4,4]
+  const int c0 = g.conv2d("conv0", img, 16, 3, 2, fb::Activation::LeakyReLU);  // [16,4,4]
+  g.ops.back().stage = fb::Stage::DarknetImg;
+  // 3x3 stride 1, 16 input channels: the Winograd convolution (optimized mode's default).
+  const int c1 = g.conv2d("conv1", c0, 8, 3, 1, fb::Activation::LeakyReLU);    // [8,4,4]
   g.ops.back().stage = fb::Stage::DarknetImg;
   // A second branch beside it: at >= 2 threads the two run side by side (concurrent branches).
   const int seg = g.input("seg", {3, 8, 8});
-  const int c1s = g.conv2d("conv1_seg", seg, 8, 3, 2, fb::Activation::LeakyReLU);
+  const int c0s = g.conv2d("conv0_seg", seg, 16, 3, 2, fb::Activation::LeakyReLU);
+  g.ops.back().stage = fb::Stage::DarknetSeg;
+  const int c1s = g.conv2d("conv1_seg", c0s, 8, 3, 1, fb::Activation::LeakyReLU);
   g.ops.back().stage = fb::Stage::DarknetSeg;
   g.mark_output(c1s);
   const int pool = g.avgpool("pool", c1);                                    // [8,2,2]
@@ -193,6 +198,8 @@ TEST(NoAllocation, TwoHundredRunsAllocateNothing) {
     // The row-major file carries no conv scratch (only pack_weights adds the kernels' need), so
     // its convs use session buffers, one per branch: the branches still run side by side.
     EXPECT_EQ(s->concurrent_branches(), !c.reference && c.threads == 2);
+    // A packed file converts only the Winograd convs' weights: proof they run here.
+    if (c.packed_file && !c.reference) EXPECT_GT(s->converted_weight_bytes(), 0u);
     for (const char* name : {"img", "seg", "lang", "gt"}) {
       size_t n = 0;
       float* p = s->input_data(name, &n);

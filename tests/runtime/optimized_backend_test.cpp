@@ -35,7 +35,9 @@ GraphBuilder all_ops(uint32_t seed) {
   GraphBuilder g(seed);
   const int img = g.input("img", {3, 12, 10});
   const int c1 = g.conv2d("conv1", img, 20, 3, 1, fb::Activation::LeakyReLU);  // cout % 12 != 0
-  const int c1b = g.conv2d("conv1b", c1, 8, 1, 1, fb::Activation::LeakyReLU);  // 1x1
+  // 3x3 stride 1 with >= 16 input channels: Winograd by default (conv_winograd_pays).
+  const int c1w = g.conv2d("conv1w", c1, 20, 3, 1, fb::Activation::LeakyReLU);
+  const int c1b = g.conv2d("conv1b", c1w, 8, 1, 1, fb::Activation::LeakyReLU);  // 1x1
   const int res = g.input("res", {8, 6, 5});
   const int c2 = g.conv2d("conv2", c1b, 8, 3, 2, fb::Activation::ReLU, res);   // s2 + residual
   const int pool = g.avgpool("pool", c2);                                       // [8,3,2]
