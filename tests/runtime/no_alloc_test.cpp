@@ -199,7 +199,9 @@ TEST(NoAllocation, TwoHundredRunsAllocateNothing) {
     // its convs use session buffers, one per branch: the branches still run side by side.
     EXPECT_EQ(s->concurrent_branches(), !c.reference && c.threads == 2);
     // A packed file converts only the Winograd convs' weights: proof they run here.
-    if (c.packed_file && !c.reference) EXPECT_GT(s->converted_weight_bytes(), 0u);
+    if (c.packed_file && !c.reference) {
+      EXPECT_GT(s->converted_weight_bytes(), 0u);
+    }
     for (const char* name : {"img", "seg", "lang", "gt"}) {
       size_t n = 0;
       float* p = s->input_data(name, &n);
