@@ -1,13 +1,15 @@
 // Winograd F(2x2, 3x3) convolution (conv_winograd.h) on the packed-GEMM micro-kernels.
 //
-// Per chunk (a block of <= 64 output tiles = 256 pixels, x a range of 12-channel tiles, one
-// pool task), for each sub-block of <= 192 output channels:
-//   for each block of <= 128 input channels:
-//     input transform: V[ξ][ci][tile] for the block's tiles, as 16-tile panels (scratch, L2)
-//     for each ξ, 32-tile (AVX-512) / 16-tile column tile, channel tile:
+// Per chunk (a block of <= 64 output tiles = 256 pixels, or a whole image of <= 96 tiles, x a
+// range of 12-channel tiles, one pool task):
+//   input transform of every 256-channel K block: V[ξ][ci][tile] for the block's tiles, as
+//     16-tile panels (scratch; kept for the chunk when <= 10 MiB, else redone per sub-block;
+//     with several threads and one tile block, done once by all threads into shared scratch)
+//   for each sub-block of <= 192 output channels:
+//     for each K block, ξ, 32-tile (AVX-512) / 16-tile column tile, channel tile:
 //       micro-kernel, C = M[ξ][co][tile] (scratch, ldc = tiles per block), A = U_ξ, B = V_ξ
-//   output transform: y = Aᵀ M A per tile, then bias, activation, residual, into NCHW y.
-// M is a sum over ci of one in-order FMA chain per element (fixed ci blocks), and the transforms
+//     output transform: y = Aᵀ M A per tile, then bias, activation, residual, into NCHW y.
+// M is a sum over ci of one in-order FMA chain per element (fixed K blocks), and the transforms
 // are fixed expressions, so the result does not depend on how chunks fall on threads.
 // The weights (16/9 of the direct convolution's) are read once per tile block, 256 pixels, so
 // per pixel the weight stream is 0.89x that of conv2d_packed's 128-pixel blocks.
@@ -36,9 +38,10 @@ constexpr int kMaxSingleTb = detail::kWinoMaxTb;
 constexpr int kCoSubTiles = 16;      // channel tiles per M pass (192 channels)
 constexpr int kPanel = 16;
 // V of every input channel is kept for the whole tile block (transformed once, reused by every
-// channel sub-block) when it fits in this much of the 2 MiB L2; otherwise each sub-block
-// transforms its K blocks again (the fusion's 768/1792 channels), which costs ~1/cout of the
-// multiplies.
+// channel sub-block) when it fits in this much (L3: the micro-kernels then read each V slice
+// from memory once per sub-block and reuse it from L1 over the sub-block's channel tiles; the
+// fusion's 1792 channels x 80 tiles need 9.2 MiB); otherwise each sub-block transforms its K
+// blocks again.
 constexpr size_t kVKeepBytes = size_t(10) << 20;  // 10 MiB
 
 int round_up(int v, int m) { return (v + m - 1) / m * m; }
