@@ -221,6 +221,9 @@ class CpuBackend final : public Backend {
   const float* wc(const fb::Op& op, int i) { return view(op.weights()->Get(i), Layout::kConv); }
   const float* wwino(const fb::Op& op, int i) { return view(op.weights()->Get(i), Layout::kWinograd); }
   const float* view(int tensor, Layout layout) const;
+  // The one decision of which conv kernel runs: convert_weights (weight layout) and bind (kernel,
+  // scratch) both ask here, so they cannot disagree.
+  bool runs_winograd(const k::Conv2dShape& s) const { return winograd_ && k::conv_winograd_pays(s); }
   // Scratch of `floats` for an optimized step: the file's if large enough, else the
   // session-owned buffer of the op's slot (pointer patched after binding; *extra = the slot).
   float* opt_scratch(const fb::Op& op, size_t floats, int* extra) {
@@ -332,6 +335,14 @@ int dim_of(const Model& m, int tensor, int axis) {
   return static_cast<int>(m.graph().tensors()->Get(tensor)->shape()->Get(axis));
 }
 
+// A Conv2d op's shape: input [cin][h][w], weight [cout][...], kernel and stride from its options.
+k::Conv2dShape conv_shape(const Model& m, const fb::Op& op) {
+  const auto& o = *op.options_as_Conv2dOptions();
+  const int x0 = op.inputs()->Get(0);
+  return {dim_of(m, x0, 0), dim_of(m, x0, 1), dim_of(m, x0, 2), dim_of(m, op.weights()->Get(0), 0),
+          o.kernel(), o.stride()};
+}
+
 // Which ops run on packed kernels in optimized mode.
 bool runs_packed(const Model& m, const fb::Op& op) {
   switch (op.options_type()) {
@@ -359,13 +370,9 @@ Status CpuBackend::convert_weights(const fb::Op& op, bool reference) {
   std::vector<Layout> layout(static_cast<size_t>(n), Layout::kPlain);
   if (!reference && runs_packed(*model_, op)) {
     switch (op.options_type()) {
-      case fb::OpOptions::Conv2dOptions: {
-        const auto& o = *op.options_as_Conv2dOptions();
-        const int x0 = op.inputs()->Get(0);
-        const k::Conv2dShape s{dim_of(*model_, x0, 0), 1, 1, 1, o.kernel(), o.stride()};  // cin, k, stride
-        layout[0] = winograd_ && k::conv_winograd_pays(s) ? Layout::kWinograd : Layout::kConv;
+      case fb::OpOptions::Conv2dOptions:
+        layout[0] = runs_winograd(conv_shape(*model_, op)) ? Layout::kWinograd : Layout::kConv;
         break;
-      }
       case fb::OpOptions::LinearOptions: layout[0] = Layout::kGemm; break;
       case fb::OpOptions::MultiHeadAttentionOptions:
       case fb::OpOptions::TransformerEncoderLayerOptions:
@@ -399,8 +406,7 @@ Step CpuBackend::bind_reference(const fb::Op& op) const {
   switch (op.options_type()) {
     case fb::OpOptions::Conv2dOptions: {
       const auto& o = *op.options_as_Conv2dOptions();
-      const k::Conv2dShape s{dim(x0, 0), dim(x0, 1), dim(x0, 2),
-                             dim(op.weights()->Get(0), 0), o.kernel(), o.stride()};
+      const k::Conv2dShape s = conv_shape(m, op);
       return step(ConvStep{s, in(op, 0), w(op, 0), w(op, 1), opt_in(op, o.has_residual(), 1),
                            static_cast<k::Act>(o.activation()), o.negative_slope(), out(op)});
     }
@@ -492,9 +498,8 @@ Step CpuBackend::bind(const fb::Op& op) {
   switch (op.options_type()) {
     case fb::OpOptions::Conv2dOptions: {
       const auto& o = *op.options_as_Conv2dOptions();
-      const k::Conv2dShape s{dim(x0, 0), dim(x0, 1), dim(x0, 2),
-                             dim(op.weights()->Get(0), 0), o.kernel(), o.stride()};
-      const bool wino = winograd_ && k::conv_winograd_pays(s);
+      const k::Conv2dShape s = conv_shape(m, op);
+      const bool wino = runs_winograd(s);
       float* sc = opt_scratch(op, wino ? k::conv2d_winograd_scratch_floats(s, threads_)
                                        : k::conv2d_scratch_floats(s, threads_), &extra);
       return Step{PConvStep{s, in(op, 0), wino ? wwino(op, 0) : wc(op, 0), w(op, 1),
