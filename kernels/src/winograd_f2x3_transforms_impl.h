@@ -42,6 +42,26 @@ inline void split_row(const float* row, int w, int txa, int n, float* __restrict
   }
 }
 
+// Column part of Bᵀ d B for len (<= 16) tile columns of one row i of T: V[4i + c] into
+// d + c·xs. The pointers are parameters so their __restrict holds: written inline with block-scope
+// restrict pointers, GCC kept this loop scalar (perf: half of the input transform's time). The
+// full-panel case, the common one, gets a constant trip count and so one vector per line.
+inline void column_part_run(const float* __restrict o, const float* __restrict e, float* __restrict d0,
+                            float* __restrict d1, float* __restrict d2, float* __restrict d3, int len) {
+  for (int k = 0; k < len; ++k) {
+    d0[k] = o[k] - o[k + 1];
+    d1[k] = e[k] + o[k + 1];
+    d2[k] = o[k + 1] - e[k];
+    d3[k] = e[k] - e[k + 1];
+  }
+}
+[[gnu::noinline]] void column_part(const float* o, const float* e, float* d, size_t xs, int len) {
+  if (len == kWinoPanel)
+    column_part_run(o, e, d, d + xs, d + 2 * xs, d + 3 * xs, kWinoPanel);
+  else
+    column_part_run(o, e, d, d + xs, d + 2 * xs, d + 3 * xs, len);
+}
+
 void wino_input_impl(const WinoInput& a) {
   const int h = a.h, w = a.w, tw = a.tw, kc = a.kc;
   const int panels = (a.nt + kWinoPanel - 1) / kWinoPanel;
@@ -94,20 +114,8 @@ void wino_input_impl(const WinoInput& a) {
         const int q = tl / kWinoPanel, l = tl % kWinoPanel;
         const int len = std::min(n - k0, kWinoPanel - l);
         float* dst = a.v + (static_cast<size_t>(q) * kc + cl) * kWinoPanel + l;
-        for (int i = 0; i < 4; ++i) {
-          const float* __restrict e = E[i] + k0;
-          const float* __restrict o = O[i] + k0;
-          float* __restrict d0 = dst + (4 * i + 0) * xi_stride;
-          float* __restrict d1 = dst + (4 * i + 1) * xi_stride;
-          float* __restrict d2 = dst + (4 * i + 2) * xi_stride;
-          float* __restrict d3 = dst + (4 * i + 3) * xi_stride;
-          for (int k = 0; k < len; ++k) {
-            d0[k] = o[k] - o[k + 1];
-            d1[k] = e[k] + o[k + 1];
-            d2[k] = o[k + 1] - e[k];
-            d3[k] = e[k] - e[k + 1];
-          }
-        }
+        for (int i = 0; i < 4; ++i)
+          column_part(O[i] + k0, E[i] + k0, dst + (4 * i) * xi_stride, xi_stride, len);
         k0 += len;
       }
     }

@@ -15,8 +15,14 @@ accumulators to the stack on entry and reloaded them for the epilogue (the epilo
 the 16-column panels were not unrolled): with kc = 27 (DarkNet's first conv) that prologue and
 epilogue were most of each call.
 
+With --packed SUBSTRING, every function whose name contains it must do packed (SIMD) float
+adds or subtracts, and at least one such function must exist. The Winograd input transform's
+column part was written with block-scope restrict pointers that GCC ignored, and it ran one
+float at a time (half of the transform's time, found with perf); it is checked this way now.
+
     check_hot_loops.py LIBRARY.a [--objdump OBJDUMP] [--max-stores N] [--also SUBSTRING ...]
                                  [--skip SUBSTRING ...] [--whole-body SUBSTRING ...]
+                                 [--packed SUBSTRING ...]
 
 Exit 0 when every selected k loop has at most N (default 0; NEON 6x16 uses 28 of 32 registers
 and may spill one or two, so its build passes --max-stores 2) stack stores; 1 otherwise, with one
@@ -35,6 +41,8 @@ FMA = ("vfmadd", "fmla", "vfma.f32", "vmla.f32")
 STACK_STORE = [re.compile(r"vmov(?:aps|ups)\s+%[xyz]mm\d+,.*\((?:%rbp|%rsp)\)"),
                re.compile(r"\bstr\s+q\d+, \[sp"), re.compile(r"\bstp\s+q\d+, q\d+, \[sp"),
                re.compile(r"\bvst1\.\d+\s+\{.*\}, \[sp"), re.compile(r"\bvstr\s+d\d+, \[sp")]
+# Packed single-precision add/sub: SSE/AVX (xmm, ymm, zmm), aarch64 NEON (v.4s), armhf NEON (q).
+PACKED_ADD = re.compile(r"\bv?(?:add|sub)ps\s|\bf(?:add|sub)\s+v\d+\.4s|\bv(?:add|sub)\.f32\s+q\d+")
 
 
 def innermost_fma_loop_stores(body_lines):
@@ -69,6 +77,8 @@ def main():
     ap.add_argument("--skip", nargs="*", default=[], help="names containing these are not checked")
     ap.add_argument("--whole-body", nargs="*", default=[],
                     help="kernels containing these may store no vector register to the stack at all")
+    ap.add_argument("--packed", nargs="*", default=[],
+                    help="functions containing these must use packed float adds/subtracts")
     a = ap.parse_args()
     try:
         out = subprocess.run([a.objdump, "-d", "--no-show-raw-insn", "-C", a.library], capture_output=True,
@@ -84,8 +94,14 @@ def main():
                 or any(s in name for s in a.also))
 
     checked, bad = 0, []
+    packed_found = {s: 0 for s in a.packed}
     for chunk in re.split(r"\n(?=[0-9a-f]+ <)", out):
         m = re.match(r"[0-9a-f]+ <(.*)>:", chunk)
+        for s in a.packed:
+            if m and s in m.group(1):
+                packed_found[s] += 1
+                if not PACKED_ADD.search(chunk):
+                    bad.append(f"no packed float add/sub in {m.group(1)} (the loop runs one float at a time)")
         if not m or not selected(m.group(1)):
             continue
         stores = innermost_fma_loop_stores(chunk.splitlines()[1:])
@@ -98,6 +114,9 @@ def main():
             body = sum(1 for l in chunk.splitlines() if any(p.search(l) for p in STACK_STORE))
             if body:
                 bad.append(f"{body} vector stack stores in the body of {m.group(1)}")
+    for s, n in packed_found.items():
+        if n == 0:
+            bad.append(f"no function named like {s!r} found for --packed")
     for line in bad:
         print(line)
     if checked == 0:
