@@ -218,40 +218,62 @@ void winograd_u(const float* g, size_t ts, size_t tx, float u[16]) {
 
 // Both packers walk tile by tile, channel by channel, so each of the 16 U planes is written
 // as one sequential run of 12 floats per (tile, ci): conversion of the paper model's 3x3 convs
-// (0.6 GB in) is memory-bound, not scattered.
+// (0.6 GB in) is memory-bound, not scattered. With a pool the 12-channel tiles are shared out
+// (each tile's output is its own, so the result does not depend on the thread count): session
+// start-up spends most of its time here and in the page faults of the first writes.
 template <class KernelOf>
-void pack_winograd(const Conv2dShape& s, KernelOf kernel_of, float* packed) {
+void pack_winograd(const Conv2dShape& s, KernelOf kernel_of, float* packed, ThreadPool* pool) {
   const int tiles = ceil_div(s.cout, kTile);
   const size_t plane = static_cast<size_t>(tiles) * s.cin * kTile;
-  for (int t = 0; t < tiles; ++t)
-    for (int ci = 0; ci < s.cin; ++ci) {
-      float u[kTile][16];
-      for (int i = 0; i < kTile; ++i) {
-        const int co = t * kTile + i;
-        if (co < s.cout) kernel_of(co, ci, u[i]);
-        else std::fill(u[i], u[i] + 16, 0.0f);
+  struct Job {
+    const Conv2dShape* s;
+    KernelOf* kernel_of;
+    float* packed;
+    size_t plane;
+    int tiles, chunks;
+  } job{&s, &kernel_of, packed, plane, tiles, 1};
+  auto body = [](void* ctx, int chunk, int) {
+    const Job& j = *static_cast<const Job*>(ctx);
+    const int cin = j.s->cin, cout = j.s->cout;
+    const int t0 = static_cast<int>(int64_t(j.tiles) * chunk / j.chunks);
+    const int t1 = static_cast<int>(int64_t(j.tiles) * (chunk + 1) / j.chunks);
+    for (int t = t0; t < t1; ++t)
+      for (int ci = 0; ci < cin; ++ci) {
+        float u[kTile][16];
+        for (int i = 0; i < kTile; ++i) {
+          const int co = t * kTile + i;
+          if (co < cout) (*j.kernel_of)(co, ci, u[i]);
+          else std::fill(u[i], u[i] + 16, 0.0f);
+        }
+        float* dst = j.packed + (static_cast<size_t>(t) * cin + ci) * kTile;
+        for (int xi = 0; xi < 16; ++xi)
+          for (int i = 0; i < kTile; ++i) dst[xi * j.plane + i] = u[i][xi];
       }
-      float* dst = packed + (static_cast<size_t>(t) * s.cin + ci) * kTile;
-      for (int xi = 0; xi < 16; ++xi)
-        for (int i = 0; i < kTile; ++i) dst[xi * plane + i] = u[i][xi];
-    }
+  };
+  if (!pool || pool->threads() < 2 || tiles < 2) {
+    body(&job, 0, 0);
+    return;
+  }
+  job.chunks = std::min(tiles, 4 * pool->threads());
+  pool->run_indexed(job.chunks, body, &job);
 }
 
 }  // namespace
 
-void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* packed) {
+void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* packed, ThreadPool* pool) {
   pack_winograd(s, [&](int co, int ci, float* u) {
     winograd_u(w + (static_cast<size_t>(co) * s.cin + ci) * 9, 3, 1, u);
-  }, packed);
+  }, packed, pool);
 }
 
-void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* tiles12, float* packed) {
+void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* tiles12, float* packed,
+                                          ThreadPool* pool) {
   const size_t kdim = static_cast<size_t>(s.cin) * 9;
   pack_winograd(s, [&](int co, int ci, float* u) {
     // tiles12[(t·K + ci·9 + 3ky + kx)·12 + i]: taps 12 floats apart.
     const float* g = tiles12 + ((static_cast<size_t>(co / kTile) * kdim + ci * 9) * kTile) + co % kTile;
     winograd_u(g, 3 * kTile, kTile, u);
-  }, packed);
+  }, packed, pool);
 }
 
 size_t conv2d_winograd_scratch_floats(const Conv2dShape& s, int threads) {

@@ -163,7 +163,10 @@ void unpack_conv_tile12(size_t rows, size_t per_row, const float* packed, float*
       w[r * per_row + kk] = packed[((r / 12) * per_row + kk) * 12 + r % 12];
 }
 
-// 64-byte aligned float buffer.
+// Session-owned weights and scratch, 64-byte aligned. Not advised as huge pages (unlike the
+// arena): with Debian's THP defrag = madvise, the first touches of the 1.14 GB of Winograd
+// weights then waited on direct compaction, and session start-up took 1.9-2.1 s instead of
+// 0.7-0.9 s (measured side by side, 2 threads).
 struct Floats {
   float* p = nullptr;
   size_t n = 0;
@@ -303,9 +306,9 @@ Status CpuBackend::convert(int tensor, Layout layout) {
     const k::Conv2dShape cs{cin, 1, 1, static_cast<int>(rows), 3, 1};
     Floats u(k::conv_winograd_weight_floats(cs));
     if (t.packing() == format::kPackingConvRowTile12) {
-      k::pack_conv_weight_winograd_from_tiles(cs, src, u.p);
+      k::pack_conv_weight_winograd_from_tiles(cs, src, u.p, pool_);
     } else if (t.packing() == format::kPackingRowMajor) {
-      k::pack_conv_weight_winograd(cs, src, u.p);
+      k::pack_conv_weight_winograd(cs, src, u.p, pool_);
     } else {
       return Status(StatusCode::kInternal, "weight '" + t.name()->str() + "' has packing " +
                                                std::to_string(t.packing()) + ", cannot transform");

@@ -226,3 +226,22 @@ TEST(Conv2dWinograd, TransformFromRowTilesEqualsFromRowMajor) {
   k::pack_conv_weight_winograd_from_tiles(s, tiles.data(), b.data());
   EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(float)), 0);
 }
+
+// The session packs U on its pool (start-up time): any thread count and chunking must write the
+// serial packer's bits, both packers, including a partial last 12-channel tile.
+TEST(Conv2dWinograd, PackingOnAPoolIsBitIdentical) {
+  const k::Conv2dShape s{5, 1, 1, 61, 3, 1};  // 6 tiles, the last with 1 channel
+  auto w = rnd(size_t(s.cout) * s.cin * 9, 23);
+  std::vector<float> tiles(k::conv_weight_floats(s));
+  k::pack_conv_weight(s, w.data(), tiles.data());
+  std::vector<float> serial(k::conv_winograd_weight_floats(s), 1.0f);
+  k::pack_conv_weight_winograd(s, w.data(), serial.data());
+  for (int threads : {2, 3, 8}) {
+    k::ThreadPool pool({threads, 20});
+    std::vector<float> a(serial.size(), 3.0f), b(serial.size(), 4.0f);
+    k::pack_conv_weight_winograd(s, w.data(), a.data(), &pool);
+    k::pack_conv_weight_winograd_from_tiles(s, tiles.data(), b.data(), &pool);
+    EXPECT_EQ(std::memcmp(a.data(), serial.data(), a.size() * sizeof(float)), 0) << threads << " threads";
+    EXPECT_EQ(std::memcmp(b.data(), serial.data(), b.size() * sizeof(float)), 0) << threads << " threads";
+  }
+}

@@ -29,9 +29,12 @@ inline bool conv_winograd_applies(const Conv2dShape& s) { return s.k == 3 && s.s
 inline bool conv_winograd_pays(const Conv2dShape& s) { return conv_winograd_applies(s) && s.cin >= 16; }
 
 size_t conv_winograd_weight_floats(const Conv2dShape& s);  // 16 · round_up(cout, 12) · cin
-void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* packed);  // w [cout][cin][3][3]
+// w [cout][cin][3][3]. With a pool the output-channel tiles are packed in parallel (same bits).
+void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* packed,
+                               ThreadPool* pool = nullptr);
 // The same from conv2d_packed's layout (conv.h, format::kPackingConvRowTile12), bit for bit.
-void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* tiles12, float* packed);
+void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* tiles12, float* packed,
+                                          ThreadPool* pool = nullptr);
 
 // Scratch for conv2d_winograd with a pool of `threads` threads (1 without a pool).
 size_t conv2d_winograd_scratch_floats(const Conv2dShape& s, int threads);
