@@ -30,6 +30,7 @@ for t in 1 2; do
 done
 /usr/bin/python3 bench/model_peer.py --checkpoint "$ck" --threads 1,2 --runs "$RUNS" --json "$tmp/torch.json"
 /usr/bin/python3 models/count.py --config "$CFG" --json > "$tmp/count.json"
+"$B/bench/gemm_bench" --benchmark_filter='^$' >> "$tmp/peak.txt" 2>&1 || true  # second probe: best counts
 load_after=$(cut -d' ' -f1-3 /proc/loadavg)
 /usr/bin/python3 bench/report_model.py --peak "$tmp/peak.txt" --osmi "$tmp/osmi_1.json" "$tmp/osmi_2.json" \
   --torch "$tmp/torch.json" --count "$tmp/count.json" --config "$CFG" --load "$load_before" "$load_after" \
