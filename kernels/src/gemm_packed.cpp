@@ -225,10 +225,28 @@ GemmPlan make_plan(const UkTable& t, int m, int n, int k, int threads, int max_r
   // Below ~32k MACs a fork/join costs more than the work it would split.
   if (threads > 1 && int64_t(m) * n * std::max(k, 1) >= (int64_t(1) << 15)) {
     const int want = 2 * threads;  // two chunks per thread absorb a slow or preempted core
-    if (p.row_blocks * p.col_blocks < want)
-      p.col_blocks = std::min(p.col_tiles, (want + p.row_blocks - 1) / p.row_blocks);
-    if (p.row_blocks * p.col_blocks < want)
-      p.row_blocks = std::min(p.row_tiles, (want + p.col_blocks - 1) / p.col_blocks);
+    // Split columns first (each chunk reads only its share of W but packs all of its rows of x)
+    // or rows first (each chunk packs only its rows but reads all of W), whichever moves less
+    // per chunk, counting a packed x element twice (a strided read and a store) and a W element
+    // once. For 300 x 256 x 2048 splitting columns left each thread packing all 300 rows of x
+    // for 64 columns of work: 1.21x at 2 threads with rows first (300 x 256 x 256: 1.16x), while
+    // 300 x 2048 x 2048 keeps the column split (rows first: 0.95x), measured side by side.
+    auto split = [&](GemmPlan q, bool rows_first) {
+      if (rows_first && q.row_blocks * q.col_blocks < want)
+        q.row_blocks = std::min(q.row_tiles, (want + q.col_blocks - 1) / q.col_blocks);
+      if (q.row_blocks * q.col_blocks < want)
+        q.col_blocks = std::min(q.col_tiles, (want + q.row_blocks - 1) / q.row_blocks);
+      if (q.row_blocks * q.col_blocks < want)
+        q.row_blocks = std::min(q.row_tiles, (want + q.col_blocks - 1) / q.col_blocks);
+      return q;
+    };
+    auto traffic = [&](const GemmPlan& q) {
+      const int64_t rows = int64_t((q.row_tiles + q.row_blocks - 1) / q.row_blocks) * t.mr_max;
+      const int64_t cols = int64_t((q.col_tiles + q.col_blocks - 1) / q.col_blocks) * q.tile_cols;
+      return 2 * std::min<int64_t>(rows, m) + std::min<int64_t>(cols, n);
+    };
+    const GemmPlan by_cols = split(p, false), by_rows = split(p, true);
+    p = traffic(by_rows) < traffic(by_cols) ? by_rows : by_cols;
   }
   (void)k;
   return p;

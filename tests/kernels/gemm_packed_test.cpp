@@ -152,8 +152,9 @@ TEST(GemmPacked, EveryIsaMatchesReferenceThreaded) {
   }
 }
 
-TEST(GemmPacked, ResultIsBitIdenticalForAnyThreadCount) {
-  const int m = 61, n = 1100, kk = 600;  // several K blocks, row and column blocks, edge tiles
+// Several K blocks, row and column blocks, edge tiles. The first shape splits its columns
+// across threads; the second (many rows, few columns) splits its rows when given scratch.
+static void expect_bit_identical_for_any_thread_count(int m, int n, int kk) {
   auto x = rnd(size_t(m) * kk, 11), w = rnd(size_t(n) * kk, 12), b = rnd(n, 13);
   std::vector<float> packed(k::packed_weight_floats(n, kk));
   k::pack_weight_nk(n, kk, w.data(), packed.data());
@@ -178,10 +179,26 @@ TEST(GemmPacked, ResultIsBitIdenticalForAnyThreadCount) {
         else
           k::gemm_packed(m, n, kk, x.data(), kk, packed.data(), y.data(), n, ep, &pool);
         EXPECT_EQ(std::memcmp(y.data(), y0.data(), y.size() * sizeof(float)), 0)
-            << k::isa_name(isa) << " threads " << threads << " scratch " << with_scratch;
+            << k::isa_name(isa) << " threads " << threads << " scratch " << with_scratch << " m " << m;
       }
     }
   }
+}
+
+TEST(GemmPacked, ResultIsBitIdenticalForAnyThreadCount) {
+  expect_bit_identical_for_any_thread_count(61, 1100, 600);
+  expect_bit_identical_for_any_thread_count(150, 64, 600);
+}
+
+// The 2-thread plan moves the least per chunk: few columns and many rows split by rows (each
+// thread packs only its rows of x), many columns by columns (each reads only its share of W).
+TEST(GemmPacked, ThreadedPlanSplitsRowsOrColumnsByTraffic) {
+  const k::GemmPlan narrow = k::plan_gemm(300, 256, 2048, 2, true);
+  EXPECT_EQ(narrow.col_blocks, 1);
+  EXPECT_GE(narrow.row_blocks, 4);
+  const k::GemmPlan wide = k::plan_gemm(300, 2048, 2048, 2, true);
+  EXPECT_EQ(wide.row_blocks, 1);
+  EXPECT_GE(wide.col_blocks, 4);
 }
 
 TEST(GemmPacked, AtLeastTwoIsasTestedOnX86) {
