@@ -44,8 +44,15 @@ class Backend {
   // chosen kernels read (unpacked for the reference kernels, packed for a row-major file).
   virtual size_t extra_scratch_bytes() const = 0;
   virtual size_t converted_weight_bytes() const = 0;
-  // Those allocations as (address, bytes), for mlock and pre-faulting.
+  // Of the converted weights, the bytes other live Sessions of the same Model hold too (they
+  // share one copy: converted_weights.h). A snapshot: it changes as those Sessions come and go.
+  virtual size_t shared_converted_weight_bytes() const { return 0; }
+  // The scratch allocations as (address, bytes), for mlock (this backend's alone).
   virtual std::vector<std::pair<void*, size_t>> owned_regions() const = 0;
+  // lock_memory for the converted weights, which may be shared: counted per buffer, so one
+  // Session's unlock does not unlock another's. unlock undoes exactly what lock did.
+  virtual Status lock_converted_weights() { return Status::Ok(); }
+  virtual void unlock_converted_weights() {}
   // Whether run() executes the two DarkNet branches side by side.
   virtual bool concurrent_branches() const { return false; }
   // The device the ops run on (kCpu or kCuda; never kAuto).

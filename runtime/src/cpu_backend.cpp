@@ -21,6 +21,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstring>
+#include <functional>
 #include <map>
 #include <new>
 #include <string>
@@ -29,6 +30,7 @@
 
 #include "backend.h"
 #include "branch_plan.h"
+#include "converted_weights.h"
 #include "model_checks.h"
 #include "osmi/format.h"
 #include "osmi/kernels/attention.h"
@@ -163,10 +165,7 @@ void unpack_conv_tile12(size_t rows, size_t per_row, const float* packed, float*
       w[r * per_row + kk] = packed[((r / 12) * per_row + kk) * 12 + r % 12];
 }
 
-// Session-owned weights and scratch, 64-byte aligned. Not advised as huge pages (unlike the
-// arena): with Debian's THP defrag = madvise, the first touches of the 1.14 GB of Winograd
-// weights then waited on direct compaction, and session start-up took 1.9-2.1 s instead of
-// 0.7-0.9 s (measured side by side, 2 threads).
+// Session-owned scratch, 64-byte aligned (converted weights: converted_weights.h).
 struct Floats {
   float* p = nullptr;
   size_t n = 0;
@@ -200,15 +199,31 @@ class CpuBackend final : public Backend {
   bool concurrent_branches() const override { return branches_.ok; }
   size_t converted_weight_bytes() const override {
     size_t b = 0;
-    for (const auto& kv : converted_) b += kv.second.n * sizeof(float);
+    for (const auto& kv : converted_) b += kv.second->bytes();
+    return b;
+  }
+  size_t shared_converted_weight_bytes() const override {
+    size_t b = 0;
+    for (const auto& kv : converted_)
+      if (kv.second.use_count() > 1) b += kv.second->bytes();
     return b;
   }
   std::vector<std::pair<void*, size_t>> owned_regions() const override {
     std::vector<std::pair<void*, size_t>> r;
     for (const Floats& e : extra_)
       if (e.n) r.emplace_back(e.p, e.n * sizeof(float));
-    for (const auto& kv : converted_) r.emplace_back(kv.second.p, kv.second.n * sizeof(float));
     return r;
+  }
+  Status lock_converted_weights() override {
+    for (const auto& kv : converted_) {
+      OSMI_RETURN_IF_ERROR(kv.second->lock());
+      locked_.push_back(kv.second.get());
+    }
+    return Status::Ok();
+  }
+  void unlock_converted_weights() override {
+    for (detail::WeightBuffer* b : locked_) b->unlock();
+    locked_.clear();
   }
 
  private:
@@ -265,7 +280,8 @@ class CpuBackend final : public Backend {
   BranchRanges branches_; // ok: the two DarkNets run side by side, one thread each
   double branch_ms_[2] = {0, 0};
   std::vector<Step> steps_;
-  std::map<std::pair<int, Layout>, Floats> converted_;
+  std::map<std::pair<int, Layout>, std::shared_ptr<detail::WeightBuffer>> converted_;
+  std::vector<detail::WeightBuffer*> locked_;  // lock_converted_weights, in converted_'s order
   size_t extra_need_[3] = {0, 0, 0};
   Floats extra_[3];
 };
@@ -284,7 +300,7 @@ const float* CpuBackend::view(int tensor, Layout layout) const {
   const fb::Tensor& t = *model_->graph().tensors()->Get(tensor);
   if (t.packing() == packing_of(layout)) return weight_data(*model_, tensor);
   auto it = converted_.find({tensor, layout});
-  return it == converted_.end() ? nullptr : it->second.p;  // convert_weights ran first
+  return it == converted_.end() ? nullptr : it->second->data();  // convert_weights ran first
 }
 
 Status CpuBackend::convert(int tensor, Layout layout) {
@@ -293,44 +309,44 @@ Status CpuBackend::convert(int tensor, Layout layout) {
   const size_t rows = static_cast<size_t>(t.shape()->Get(0));
   const size_t per_row = element_count(*model_, tensor) / rows;
   const float* src = weight_data(*model_, tensor);
+  size_t floats = 0;
+  std::function<void(float*)> fill;
   if (layout == Layout::kPlain) {
-    Floats plain(rows * per_row);
-    if (t.packing() == format::kPackingGemmPanel16) unpack_gemm_panel16(rows, per_row, src, plain.p);
-    else unpack_conv_tile12(rows, per_row, src, plain.p);
-    converted_.emplace(std::make_pair(tensor, layout), std::move(plain));
-    return Status::Ok();
-  }
-  if (layout == Layout::kWinograd) {
+    floats = rows * per_row;
+    if (t.packing() == format::kPackingGemmPanel16)
+      fill = [=](float* d) { unpack_gemm_panel16(rows, per_row, src, d); };
+    else
+      fill = [=](float* d) { unpack_conv_tile12(rows, per_row, src, d); };
+  } else if (layout == Layout::kWinograd) {
     // U = G g Gᵀ from the file's 12-row-tile or row-major [cout][cin][3][3] layout.
     const int cin = static_cast<int>(t.shape()->Get(1));
     const k::Conv2dShape cs{cin, 1, 1, static_cast<int>(rows), 3, 1};
-    Floats u(k::conv_winograd_weight_floats(cs));
+    floats = k::conv_winograd_weight_floats(cs);
+    ThreadPool* pool = pool_;
     if (t.packing() == format::kPackingConvRowTile12) {
-      k::pack_conv_weight_winograd_from_tiles(cs, src, u.p, pool_);
+      fill = [=](float* d) { k::pack_conv_weight_winograd_from_tiles(cs, src, d, pool); };
     } else if (t.packing() == format::kPackingRowMajor) {
-      k::pack_conv_weight_winograd(cs, src, u.p, pool_);
+      fill = [=](float* d) { k::pack_conv_weight_winograd(cs, src, d, pool); };
     } else {
       return Status(StatusCode::kInternal, "weight '" + t.name()->str() + "' has packing " +
                                                std::to_string(t.packing()) + ", cannot transform");
     }
-    converted_.emplace(std::make_pair(tensor, layout), std::move(u));
-    return Status::Ok();
-  }
-  if (t.packing() != format::kPackingRowMajor) {  // check_op rules this out; keep it explicit
+  } else if (t.packing() != format::kPackingRowMajor) {  // check_op rules this out; keep it explicit
     return Status(StatusCode::kInternal, "weight '" + t.name()->str() + "' has packing " +
                                              std::to_string(t.packing()) + ", cannot repack");
-  }
-  if (layout == Layout::kGemm) {
-    Floats packed(k::packed_weight_floats(static_cast<int>(rows), static_cast<int>(per_row)));
-    k::pack_weight_nk(static_cast<int>(rows), static_cast<int>(per_row), src, packed.p);
-    converted_.emplace(std::make_pair(tensor, layout), std::move(packed));
+  } else if (layout == Layout::kGemm) {
+    floats = k::packed_weight_floats(static_cast<int>(rows), static_cast<int>(per_row));
+    fill = [=](float* d) { k::pack_weight_nk(static_cast<int>(rows), static_cast<int>(per_row), src, d); };
   } else {
     const int kk = static_cast<int>(t.shape()->Get(2));
     const k::Conv2dShape cs{static_cast<int>(t.shape()->Get(1)), 1, 1, static_cast<int>(rows), kk, 1};
-    Floats packed(k::conv_weight_floats(cs));
-    k::pack_conv_weight(cs, src, packed.p);
-    converted_.emplace(std::make_pair(tensor, layout), std::move(packed));
+    floats = k::conv_weight_floats(cs);
+    fill = [=](float* d) { k::pack_conv_weight(cs, src, d); };
   }
+  // Shared with the model's other live Sessions: the same tensor in the same layout is the same
+  // bits whatever the ISA or thread count.
+  converted_.emplace(std::make_pair(tensor, layout), detail::converted_weight_cache(*model_).get(
+                                                         tensor, static_cast<int>(layout), floats, fill));
   return Status::Ok();
 }
 

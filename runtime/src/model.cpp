@@ -13,6 +13,7 @@
 #include <string>
 #include <unordered_map>
 
+#include "converted_weights.h"
 #include "model_checks.h"
 
 namespace osmi {
@@ -39,6 +40,8 @@ struct Model::Impl {
   size_t arena_bytes = 0;
   // Keys view the names inside the FlatBuffer, which lives as long as the model.
   std::unordered_map<std::string_view, int> tensor_index;
+  // Converted weights shared by this model's Sessions (converted_weights.h).
+  detail::ConvertedWeightCache converted_weights;
 
   ~Impl() {
     if (mapping) munmap(mapping, mapping_size);
@@ -47,6 +50,10 @@ struct Model::Impl {
 };
 
 Model::Model() : impl_(std::make_unique<Impl>()) {}
+
+detail::ConvertedWeightCache& detail::converted_weight_cache(const Model& model) {
+  return model.impl_->converted_weights;
+}
 Model::~Model() = default;
 
 // Function-try-blocks: an allocation failure anywhere in loading (the Model, its name index, an

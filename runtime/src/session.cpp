@@ -87,8 +87,10 @@ struct Session::Impl {
 
   ~Impl() {
     // Unlock what this session locked and will free (weights stay locked: see session.h).
-    if (backend && options.lock_memory)
+    if (backend && options.lock_memory) {
       for (const auto& r : backend->owned_regions()) ::munlock(r.first, r.second);
+      backend->unlock_converted_weights();  // counted: other Sessions' locks on shared ones stay
+    }
     backend.reset();
     pool.reset();
     if (locked_arena) ::munlock(arena, arena_size);
@@ -209,6 +211,7 @@ Status Session::create(const Model& model, const SessionOptions& options,
     for (const auto& r : impl.backend->owned_regions()) {
       OSMI_RETURN_IF_ERROR(lock_region(r.first, r.second, "session buffers"));
     }
+    OSMI_RETURN_IF_ERROR(impl.backend->lock_converted_weights());
   }
   if (options.warmup_runs > 0) {
     std::vector<double> ms;
@@ -302,6 +305,9 @@ Status Session::run(const RunOptions& options, RunStats* stats) {
 size_t Session::arena_bytes() const { return impl_->arena_size; }
 size_t Session::extra_scratch_bytes() const { return impl_->backend->extra_scratch_bytes(); }
 size_t Session::converted_weight_bytes() const { return impl_->backend->converted_weight_bytes(); }
+size_t Session::shared_converted_weight_bytes() const {
+  return impl_->backend->shared_converted_weight_bytes();
+}
 int Session::threads() const { return impl_->options.threads; }
 bool Session::reference_kernels() const { return impl_->options.reference_kernels; }
 const WarmupStats& Session::warmup_stats() const { return impl_->warmup; }

@@ -16,9 +16,11 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <fstream>
 #include <map>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "graph_builder.h"
@@ -373,6 +375,106 @@ TEST(SessionRealTime, LockMemory) {
   EXPECT_EQ(st.code(), StatusCode::kResourceExhausted);
   EXPECT_NE(st.message().find("mlock of the weights ("), std::string::npos) << st.message();
   EXPECT_NE(st.message().find("raise RLIMIT_MEMLOCK (ulimit -l)"), std::string::npos);
+}
+
+
+// ---- converted weights shared by the Sessions of one Model (runtime/src/converted_weights.h) ----
+
+// One 3x3 stride-1 conv, 64 -> 64 channels: its Winograd U is 16 x 72 x 64 floats (288 KiB),
+// large next to everything else a Session of it allocates.
+GraphBuilder wide_conv(uint32_t seed) {
+  GraphBuilder g(seed);
+  const int x = g.input("x", {64, 6, 6});
+  g.mark_output(g.conv2d("conv", x, 64, 3, 1, fb::Activation::LeakyReLU));
+  return g;
+}
+
+Outputs outputs_of(const Session& s, const GraphBuilder& g) {
+  Outputs out;
+  for (int t : g.model_outputs) {
+    size_t n = 0;
+    const float* p = s.output_data(g.tensors[t].name, &n);
+    out[g.tensors[t].name] = std::vector<float>(p, p + n);
+  }
+  return out;
+}
+
+TEST(SharedConvertedWeights, SessionsOfOneModelShareOneCopy) {
+  GraphBuilder g = all_ops(11);  // row-major file: packed copies and Winograd U are converted
+  LoadedImage li = load_image(g.finish());
+  ASSERT_TRUE(li.status.ok());
+  std::unique_ptr<Session> a, b, direct;
+  const Outputs oa = run_once(*li.model, g, opts(false, 1), &a);
+  ASSERT_GT(a->converted_weight_bytes(), 0u);
+  EXPECT_EQ(a->shared_converted_weight_bytes(), 0u);
+  // Another thread count reads the same bits: the same copies, and the same outputs.
+  const Outputs ob = run_once(*li.model, g, opts(false, 2), &b);
+  EXPECT_EQ(ob, oa);
+  EXPECT_EQ(b->converted_weight_bytes(), a->converted_weight_bytes());
+  EXPECT_EQ(a->shared_converted_weight_bytes(), a->converted_weight_bytes());
+  EXPECT_EQ(b->shared_converted_weight_bytes(), b->converted_weight_bytes());
+  // Without Winograd a Session shares the packed copies but has no U to share.
+  run_once(*li.model, g, opts(false, 1, false), &direct);
+  EXPECT_GT(direct->shared_converted_weight_bytes(), 0u);
+  EXPECT_LT(direct->shared_converted_weight_bytes(), a->converted_weight_bytes());
+  direct.reset();
+  // The last holder keeps the copies alive (AddressSanitizer would flag a freed one).
+  a.reset();
+  EXPECT_EQ(b->shared_converted_weight_bytes(), 0u);
+  ASSERT_TRUE(b->run().ok());
+  EXPECT_EQ(outputs_of(*b, g), oa);
+  // A new Session after all are gone converts again and still agrees.
+  b.reset();
+  EXPECT_EQ(run_once(*li.model, g, opts(false, 1)), oa);
+}
+
+TEST(SharedConvertedWeights, ConcurrentCreatesConvertOnceAndAgree) {
+  GraphBuilder g = all_ops(12);
+  LoadedImage li = load_image(g.finish());
+  ASSERT_TRUE(li.status.ok());
+  const Outputs want = run_once(*li.model, g, opts(false, 1));
+  std::unique_ptr<Session> s[4];
+  Outputs got[4];
+  std::vector<std::thread> threads;
+  for (int i = 0; i < 4; ++i)
+    threads.emplace_back([&, i] { got[i] = run_once(*li.model, g, opts(false, 1 + i % 2), &s[i]); });
+  for (std::thread& t : threads) t.join();
+  for (int i = 0; i < 4; ++i) {
+    ASSERT_TRUE(s[i]) << i;
+    EXPECT_EQ(got[i], want) << i;
+    EXPECT_EQ(s[i]->shared_converted_weight_bytes(), s[i]->converted_weight_bytes()) << i;
+  }
+}
+
+// VmLck of this process in bytes (Linux /proc), -1 if unknown.
+long long locked_bytes() {
+  std::ifstream f("/proc/self/status");
+  std::string line;
+  while (std::getline(f, line))
+    if (line.rfind("VmLck:", 0) == 0) return std::stoll(line.substr(6)) * 1024;
+  return -1;
+}
+
+// munlock does not nest: before the locks were counted, destroying one of two locking Sessions
+// unlocked the weights the other still runs on.
+TEST(SharedConvertedWeights, LockMemoryCountsSharedLocks) {
+  GraphBuilder g = wide_conv(13);
+  LoadedImage li = load_image(g.finish());
+  ASSERT_TRUE(li.status.ok());
+  SessionOptions o = opts(false, 1);
+  o.lock_memory = true;
+  std::unique_ptr<Session> a, b;
+  const Status st = Session::create(*li.model, o, &a);
+  if (!st.ok()) GTEST_SKIP() << "cannot lock memory here: " << st.message();
+  ASSERT_TRUE(Session::create(*li.model, o, &b).ok());
+  ASSERT_GT(b->shared_converted_weight_bytes(), size_t(256) << 10);
+  if (locked_bytes() < 0) GTEST_SKIP() << "no VmLck in /proc/self/status";
+  a.reset();
+  const long long with_b = locked_bytes();
+  b.reset();
+  const long long without = locked_bytes();
+  // b's converted weights (all but a page at each end) were still locked after a went.
+  EXPECT_GE(with_b - without, static_cast<long long>(size_t(256) << 10)) << with_b << " " << without;
 }
 
 }  // namespace

@@ -11,6 +11,11 @@
 
 namespace osmi {
 namespace fb { struct Model; }
+class Model;
+namespace detail {
+class ConvertedWeightCache;  // runtime-internal: weights Sessions convert, shared among them
+ConvertedWeightCache& converted_weight_cache(const Model& model);
+}  // namespace detail
 
 // Text encoders this runtime implements (text_embedder.h), by the name a model records in its
 // `text_encoder` field: the one list the converter and the loader check names against.
@@ -50,6 +55,7 @@ class Model {
 
  private:
   Model();
+  friend detail::ConvertedWeightCache& detail::converted_weight_cache(const Model& model);
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

@@ -8,7 +8,9 @@
 // converted_weight_bytes(): the scratch the packed kernels need beyond that plan at threads > 1
 // (they keep one slice per thread) and, when a weight's stored layout is not the one the chosen
 // kernels read, a converted copy (reference_kernels on a packed file: unpacked; a row-major file
-// on the optimized kernels: packed). Nothing is allocated after create.
+// on the optimized kernels: packed). Nothing is allocated after create. Converted weights are
+// the same bits for every Session of a Model, so live Sessions of one Model share one copy
+// (shared_converted_weight_bytes()); it is freed with the last of them.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -53,7 +55,8 @@ struct SessionOptions {
   bool flush_denormals = true;
   // mlock the weights, the arena and every session-owned buffer at create; failure is an error
   // naming RLIMIT_MEMLOCK. Weights stay locked for the process's life (locks do not nest and a
-  // Model may be shared by several Sessions).
+  // Model may be shared by several Sessions). Converted weights shared with other Sessions stay
+  // locked until the last Session that locked them is destroyed (the locks are counted).
   bool lock_memory = false;
   // Touch every page of the mapped weights at create, so the first run takes no page faults
   // (the arena and session buffers are always written at create).
@@ -74,8 +77,9 @@ struct SessionOptions {
   // CPU, optimized kernels: run the 3x3 stride-1 convolutions (most of the two DarkNets and the
   // fusions) as Winograd F(2x2, 3x3) (kernels/conv_winograd.h): 2.25x fewer multiplies, rounding
   // within a small multiple of the direct convolution's. Their weights are transformed at create
-  // into session-owned memory, 16/9 of their size (converted_weight_bytes()), while the file's
-  // copies stay untouched. Off: the direct implicit-GEMM convolution on the file's weights.
+  // into memory shared by the Model's Sessions, 16/9 of their size (converted_weight_bytes()),
+  // while the file's copies stay untouched. Off: the direct implicit-GEMM convolution on the
+  // file's weights.
   bool winograd_convs = true;
 };
 
@@ -121,6 +125,9 @@ class Session {
   // Session-owned memory beyond the arena (see the top of this file).
   size_t extra_scratch_bytes() const;
   size_t converted_weight_bytes() const;
+  // Of those, the bytes held in common with other live Sessions of the same Model (counted once
+  // in the process's memory). A snapshot: it changes as those Sessions are created or destroyed.
+  size_t shared_converted_weight_bytes() const;
   int threads() const;
   bool reference_kernels() const;
   // Whether run() executes the two DarkNets side by side (SessionOptions::concurrent_branches,
