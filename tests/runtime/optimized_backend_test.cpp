@@ -468,7 +468,10 @@ TEST(SharedConvertedWeights, LockMemoryCountsSharedLocks) {
   if (!st.ok()) GTEST_SKIP() << "cannot lock memory here: " << st.message();
   ASSERT_TRUE(Session::create(*li.model, o, &b).ok());
   ASSERT_GT(b->shared_converted_weight_bytes(), size_t(256) << 10);
-  if (locked_bytes() < 0) GTEST_SKIP() << "no VmLck in /proc/self/status";
+  const long long both = locked_bytes();
+  if (both < 0) GTEST_SKIP() << "no VmLck in /proc/self/status";
+  // AddressSanitizer turns mlock into a no-op: nothing to count.
+  if (both < static_cast<long long>(size_t(256) << 10)) GTEST_SKIP() << "mlock locks nothing here";
   a.reset();
   const long long with_b = locked_bytes();
   b.reset();
