@@ -48,7 +48,7 @@ class Backend {
   // share one copy: converted_weights.h). A snapshot: it changes as those Sessions come and go.
   virtual size_t shared_converted_weight_bytes() const { return 0; }
   // The scratch allocations as (address, bytes), for mlock (this backend's alone).
-  virtual std::vector<std::pair<void*, size_t>> owned_regions() const = 0;
+  virtual std::vector<std::pair<void*, size_t>> scratch_regions() const = 0;
   // lock_memory for the converted weights, which may be shared: counted per buffer, so one
   // Session's unlock does not unlock another's. unlock undoes exactly what lock did.
   virtual Status lock_converted_weights() { return Status::Ok(); }

@@ -3,10 +3,9 @@
 #include <sys/mman.h>
 
 #include <algorithm>
-#include <cerrno>
-#include <cstring>
 #include <new>
-#include <string>
+
+#include "memory_lock.h"
 
 namespace osmi::detail {
 
@@ -25,12 +24,9 @@ WeightBuffer::~WeightBuffer() {
 
 Status WeightBuffer::lock() {
   std::lock_guard<std::mutex> g(mu_);
-  if (locks_ == 0 && n_ > 0 && ::mlock(p_, bytes()) != 0) {
-    const int err = errno;
-    return Status(StatusCode::kResourceExhausted,
-                  "mlock of the converted weights (" + std::to_string(bytes()) + " bytes) failed: " +
-                      std::strerror(err) +
-                      "; raise RLIMIT_MEMLOCK (ulimit -l) or create the session without lock_memory");
+  if (locks_ == 0) {
+    Status locked = lock_region(p_, bytes(), "converted weights");
+    if (!locked.ok()) return locked;
   }
   ++locks_;
   return Status::Ok();

@@ -208,7 +208,7 @@ class CpuBackend final : public Backend {
       if (kv.second.use_count() > 1) b += kv.second->bytes();
     return b;
   }
-  std::vector<std::pair<void*, size_t>> owned_regions() const override {
+  std::vector<std::pair<void*, size_t>> scratch_regions() const override {
     std::vector<std::pair<void*, size_t>> r;
     for (const Floats& e : extra_)
       if (e.n) r.emplace_back(e.p, e.n * sizeof(float));

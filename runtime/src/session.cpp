@@ -5,7 +5,6 @@
 #include <sys/mman.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -19,6 +18,7 @@
 #endif
 
 #include "backend.h"
+#include "memory_lock.h"
 #include "model_checks.h"
 #include "osmi/format.h"
 #include "osmi/kernels/thread_pool.h"
@@ -57,18 +57,6 @@ class DenormalScope {
   uint64_t saved_ = 0;
 };
 
-Status lock_region(const void* p, size_t bytes, const char* what) {
-  if (bytes == 0) return Status::Ok();
-  if (::mlock(p, bytes) != 0) {
-    const int err = errno;
-    return Status(StatusCode::kResourceExhausted,
-                  std::string("mlock of the ") + what + " (" + std::to_string(bytes) +
-                      " bytes) failed: " + std::strerror(err) +
-                      "; raise RLIMIT_MEMLOCK (ulimit -l) or create the session without lock_memory");
-  }
-  return Status::Ok();
-}
-
 }  // namespace
 
 struct Session::Impl {
@@ -88,7 +76,7 @@ struct Session::Impl {
   ~Impl() {
     // Unlock what this session locked and will free (weights stay locked: see session.h).
     if (backend && options.lock_memory) {
-      for (const auto& r : backend->owned_regions()) ::munlock(r.first, r.second);
+      for (const auto& r : backend->scratch_regions()) ::munlock(r.first, r.second);
       backend->unlock_converted_weights();  // counted: other Sessions' locks on shared ones stay
     }
     backend.reset();
@@ -205,11 +193,11 @@ Status Session::create(const Model& model, const SessionOptions& options,
     (void)sink;
   }
   if (options.lock_memory) {
-    OSMI_RETURN_IF_ERROR(lock_region(model.data_section(), model.data_size(), "weights"));
-    OSMI_RETURN_IF_ERROR(lock_region(impl.arena, impl.arena_size, "arena"));
+    OSMI_RETURN_IF_ERROR(detail::lock_region(model.data_section(), model.data_size(), "weights"));
+    OSMI_RETURN_IF_ERROR(detail::lock_region(impl.arena, impl.arena_size, "arena"));
     impl.locked_arena = true;
-    for (const auto& r : impl.backend->owned_regions()) {
-      OSMI_RETURN_IF_ERROR(lock_region(r.first, r.second, "session buffers"));
+    for (const auto& r : impl.backend->scratch_regions()) {
+      OSMI_RETURN_IF_ERROR(detail::lock_region(r.first, r.second, "session buffers"));
     }
     OSMI_RETURN_IF_ERROR(impl.backend->lock_converted_weights());
   }

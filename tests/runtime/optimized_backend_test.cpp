@@ -91,6 +91,16 @@ GraphBuilder narrow(uint32_t seed) {
 
 using Outputs = std::map<std::string, std::vector<float>>;
 
+Outputs outputs_of(const Session& s, const GraphBuilder& g) {
+  Outputs out;
+  for (int t : g.model_outputs) {
+    size_t n = 0;
+    const float* p = s.output_data(g.tensors[t].name, &n);
+    out[g.tensors[t].name] = std::vector<float>(p, p + n);
+  }
+  return out;
+}
+
 Outputs run_once(const Model& m, const GraphBuilder& g, const SessionOptions& o,
                  std::unique_ptr<Session>* keep = nullptr) {
   std::unique_ptr<Session> s;
@@ -105,12 +115,7 @@ Outputs run_once(const Model& m, const GraphBuilder& g, const SessionOptions& o,
     EXPECT_TRUE(s->set_input(g.tensors[t].name, v.data(), v.size()).ok());
   }
   EXPECT_TRUE(s->run().ok());
-  Outputs out;
-  for (int t : g.model_outputs) {
-    size_t n = 0;
-    const float* p = s->output_data(g.tensors[t].name, &n);
-    out[g.tensors[t].name] = std::vector<float>(p, p + n);
-  }
+  Outputs out = outputs_of(*s, g);
   if (keep) *keep = std::move(s);
   return out;
 }
@@ -141,6 +146,13 @@ SessionOptions opts(bool reference, int threads, bool winograd = true) {
   o.reference_kernels = reference;
   o.threads = threads;
   o.winograd_convs = winograd;
+  return o;
+}
+
+// opts() with lock_memory: what the mlock tests create their Sessions with.
+SessionOptions locking_opts(int threads) {
+  SessionOptions o = opts(false, threads);
+  o.lock_memory = true;
   return o;
 }
 
@@ -351,8 +363,7 @@ TEST(SessionRealTime, LockMemory) {
   GraphBuilder g = all_ops(4);
   LoadedImage li = load_image(g.finish());
   ASSERT_TRUE(li.status.ok());
-  SessionOptions o = opts(false, 2);
-  o.lock_memory = true;
+  SessionOptions o = locking_opts(2);
   o.prefault = true;
   std::unique_ptr<Session> s;
   rlimit old{};
@@ -387,16 +398,6 @@ GraphBuilder wide_conv(uint32_t seed) {
   const int x = g.input("x", {64, 6, 6});
   g.mark_output(g.conv2d("conv", x, 64, 3, 1, fb::Activation::LeakyReLU));
   return g;
-}
-
-Outputs outputs_of(const Session& s, const GraphBuilder& g) {
-  Outputs out;
-  for (int t : g.model_outputs) {
-    size_t n = 0;
-    const float* p = s.output_data(g.tensors[t].name, &n);
-    out[g.tensors[t].name] = std::vector<float>(p, p + n);
-  }
-  return out;
 }
 
 TEST(SharedConvertedWeights, SessionsOfOneModelShareOneCopy) {
@@ -461,8 +462,7 @@ TEST(SharedConvertedWeights, LockMemoryCountsSharedLocks) {
   GraphBuilder g = wide_conv(13);
   LoadedImage li = load_image(g.finish());
   ASSERT_TRUE(li.status.ok());
-  SessionOptions o = opts(false, 1);
-  o.lock_memory = true;
+  const SessionOptions o = locking_opts(1);
   std::unique_ptr<Session> a, b;
   const Status st = Session::create(*li.model, o, &a);
   if (!st.ok()) GTEST_SKIP() << "cannot lock memory here: " << st.message();

@@ -43,7 +43,7 @@ class CudaBackend final : public Backend {
   size_t extra_scratch_bytes() const override { return plan_.scratch_bytes; }
   size_t converted_weight_bytes() const override { return 0; }  // weights used as stored
   // Device memory is not host memory: nothing for mlock or pre-faulting.
-  std::vector<std::pair<void*, size_t>> owned_regions() const override { return {}; }
+  std::vector<std::pair<void*, size_t>> scratch_regions() const override { return {}; }
   Device device() const override { return Device::kCuda; }
 
  private:
