@@ -60,7 +60,11 @@ class DeterminismTest(unittest.TestCase):
             self.assertTrue(np.array_equal(loaded[i]["mask"], s["mask"]))
             self.assertTrue(np.array_equal(loaded[i]["xyz"], s["xyz"]))
             self.assertTrue(np.array_equal(loaded[i]["feats"], s["feats"]))
-            self.assertTrue(np.array_equal(loaded[i]["gt_polygon"], s["gt_polygon"]))
+            # The polygon is float64 geometry over np.sin/np.cos, whose last bits depend on numpy's
+            # SIMD dispatch (its AVX-512 loops differ from libm by an ulp or two; seen: 3e-14 px on an
+            # AVX2-only AMD host against data written on an AVX-512 one). 1e-9 px still catches any
+            # real change to the generator, which moves vertices by far more.
+            np.testing.assert_allclose(loaded[i]["gt_polygon"], s["gt_polygon"], rtol=0, atol=1e-9)
             self.assertEqual(loaded[i]["instruction"], s["instruction"])
             self.assertEqual(loaded[i]["camera"], s["camera"])
 
