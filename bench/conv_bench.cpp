@@ -326,13 +326,16 @@ int main(int argc, char** argv) {
       reg("opencv", [=](benchmark::State& st) { bm_opencv(st, c, t); });
 #endif
     }
+  // The backbone runs the best ISA of the host; its rows are named after it, so an AVX2-only
+  // host's report finds them where its other "ours" rows are.
+  const std::string best = has512 ? "avx512" : has2 ? "avx2" : "scalar";
   for (int t : {1, 2}) {
     const std::string suffix = "darknet53_480x640/threads:" + std::to_string(t);
-    benchmark::RegisterBenchmark(("backbone/ours_avx512/" + suffix).c_str(),
+    benchmark::RegisterBenchmark(("backbone/ours_" + best + "/" + suffix).c_str(),
                                  [=](benchmark::State& st) { bm_backbone_ours(st, t); })
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
-    benchmark::RegisterBenchmark(("backbone/ours_winograd_avx512/" + suffix).c_str(),
+    benchmark::RegisterBenchmark(("backbone/ours_winograd_" + best + "/" + suffix).c_str(),
                                  [=](benchmark::State& st) { bm_backbone_ours(st, t, true); })
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();

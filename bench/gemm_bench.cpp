@@ -142,8 +142,12 @@ int main(int argc, char** argv) {
   benchmark::AddCustomContext("fma_peak_avx512_gflops_1core", std::to_string(g_peak_avx512));
   benchmark::AddCustomContext("fma_peak_avx2_gflops_1core", std::to_string(g_peak_avx2));
   benchmark::AddCustomContext("eigen_simd", osmi::bench::eigen_simd());
-  std::fprintf(stderr, "measured single-core FMA peak: avx512 %.1f GFLOP/s, avx2 %.1f GFLOP/s\n",
-               g_peak_avx512, g_peak_avx2);
+  if (has512)
+    std::fprintf(stderr, "measured single-core FMA peak: avx512 %.1f GFLOP/s, avx2 %.1f GFLOP/s\n",
+                 g_peak_avx512, g_peak_avx2);
+  else  // the avx512 context key then holds the AVX2 peak, which the peers' rows divide by
+    std::fprintf(stderr, "measured single-core FMA peak: avx2 %.1f GFLOP/s (no AVX-512 on this CPU)\n",
+                 g_peak_avx2);
   std::vector<Shape> shapes(std::begin(kShapes), std::end(kShapes));
   shapes.insert(shapes.end(), std::begin(kProbeShapes), std::end(kProbeShapes));
   for (const Shape& s : shapes) {

@@ -49,7 +49,7 @@ def split(name):
     return fam, impl, shape, int(thr.split(":")[1])
 
 
-def table(r, family, peers, base="ours_avx512", wino=False):
+def table(r, family, peers, isa="avx512", wino=False):
     """wino: also the Winograd rows (conv_bench's ours_winograd_*), whose GF/s count the direct
     convolution's FLOPs (effective rates: the Winograd path multiplies 4/9 as often), so their
     "% peak" can pass 100%."""
@@ -59,11 +59,15 @@ def table(r, family, peers, base="ours_avx512", wino=False):
         if fam != family:
             continue
         rows.setdefault((shape, t), {})[impl] = (g, peak, count)
-    w512, w2 = "ours_winograd_avx512", "ours_winograd_avx2"
-    impls = [base] + ([w512] if wino else []) + ["ours_avx2"] + ([w2] if wino else []) + peers
+    # isa: the best ISA of the host, whose rows are "ours"; on an AVX2-only host (no ours_avx512
+    # rows) the AVX2 rows are ours and the forced-AVX2 columns would repeat them.
+    base, w512, w2 = f"ours_{isa}", f"ours_winograd_{isa}", "ours_winograd_avx2"
+    lower = isa != "avx2"
+    impls = [base] + ([w512] if wino else []) + (["ours_avx2"] + ([w2] if wino else []) if lower else []) + peers
     ratios = [(base, p) for p in peers] + ([(w512, p) for p in peers] + [(w512, base)] if wino else [])
-    head = ["shape", "thr"] + [f"{i} GF/s" for i in impls] + [f"{a.replace('ours_', '').replace('_avx512', '') if a != base else 'ours'}/{b if b != base else 'direct'}" for a, b in ratios] + \
-           ["ours % peak"] + (["winograd % peak (effective)"] if wino else []) + ["avx2 % avx2-peak"]
+    short = lambda a: a.replace("ours_", "").replace(f"_{isa}", "")
+    head = ["shape", "thr"] + [f"{i} GF/s" for i in impls] + [f"{short(a) if a != base else 'ours'}/{b if b != base else 'direct'}" for a, b in ratios] + \
+           ["ours % peak"] + (["winograd % peak (effective)"] if wino else []) + (["avx2 % avx2-peak"] if lower else [])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for (shape, t), d in rows.items():
         cells = [shape, str(t)]
@@ -74,7 +78,8 @@ def table(r, family, peers, base="ours_avx512", wino=False):
         cells.append(f"{100 * d[base][0] / d[base][1]:.0f}%" if base in d else "—")
         if wino:
             cells.append(f"{100 * d[w512][0] / d[w512][1]:.0f}%" if w512 in d else "—")
-        cells.append(f"{100 * d['ours_avx2'][0] / d['ours_avx2'][1]:.0f}%" if "ours_avx2" in d else "—")
+        if lower:
+            cells.append(f"{100 * d['ours_avx2'][0] / d['ours_avx2'][1]:.0f}%" if "ours_avx2" in d else "—")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines), rows
 
@@ -85,6 +90,8 @@ def main():
     for isa in PEAK:
         PEAK[isa] = max(float(d["context"].get(f"fma_peak_{isa}_gflops_1core", 0)) for d in (gemm, conv))
     rg, rc = rates(gemm), rates(conv)
+    # gemm_bench registers ours_avx512 only where the CPU has AVX-512.
+    isa = "avx512" if any("/ours_avx512/" in n for n in rg) else "avx2"
     ctx = gemm["context"]
     try:
         commit = subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], text=True).strip()
@@ -105,9 +112,13 @@ def main():
         f"{ctx.get('num_cpus')} CPUs @ {ctx.get('mhz_per_cpu')} MHz (nominal), load average at start "
         f"{ctx.get('load_avg')}",
         f"- measured single-core FMA peak (best of gemm_bench / conv_bench, each best of 5 in thread CPU time): "
-        f"AVX-512 {PEAK['avx512']:.1f} GFLOP/s, AVX2 {PEAK['avx2']:.1f} GFLOP/s "
-        f"(this run: gemm_bench {float(gemm['context'].get('fma_peak_avx512_gflops_1core', 0)):.0f}, "
-        f"conv_bench {float(conv['context'].get('fma_peak_avx512_gflops_1core', 0)):.0f} for AVX-512); "
+        + (f"AVX-512 {PEAK['avx512']:.1f} GFLOP/s, AVX2 {PEAK['avx2']:.1f} GFLOP/s "
+           f"(this run: gemm_bench {float(gemm['context'].get('fma_peak_avx512_gflops_1core', 0)):.0f}, "
+           f"conv_bench {float(conv['context'].get('fma_peak_avx512_gflops_1core', 0)):.0f} for AVX-512); "
+           if isa == "avx512" else
+           f"AVX2 {PEAK['avx2']:.1f} GFLOP/s (this CPU has no AVX-512: `ours` is the AVX2 path, and every "
+           f"peer runs its AVX2 code); ")
+        + 
         f"Eigen SIMD: {ctx.get('eigen_simd', '?')}",
         "- GF/s = best repetition; 1 thread from thread CPU time, 2 threads from wall time. "
         "% peak = ours / (threads × single-core peak of the ISA used).",
@@ -117,16 +128,16 @@ def main():
         "## GEMM y = x·Wᵀ (m×n×k)",
         "",
     ]
-    t, grows = table(rg, "gemm", ["onednn", "openblas", "eigen"])
+    t, grows = table(rg, "gemm", ["onednn", "openblas", "eigen"], isa)
     md += [t, ""]
     md += ["## Convolutions at 480×640 (LeakyReLU fused; `count` = occurrences per DarkNet / fusion branch)", "",
            "`ours` is the direct implicit-GEMM convolution, `winograd` the F(2×2, 3×3) one the runtime uses for "
            "3×3 stride-1 convs by default; its GF/s and % peak are effective (the direct convolution's FLOPs "
            "over its time: it multiplies 4/9 as often, so it can pass 100%).", ""]
-    t, crows = table(rc, "conv", ["opencv"], wino=True)
+    t, crows = table(rc, "conv", ["opencv"], isa, wino=True)
     md += [t, ""]
     md += ["## Darknet-53 backbone (52 convs, 480×640), ours vs OpenCV DNN readNetFromDarknet", ""]
-    t, brows = table(rc, "backbone", ["opencv"], wino=True)
+    t, brows = table(rc, "backbone", ["opencv"], isa, wino=True)
     md += [t, ""]
     with open(out_md, "w") as f:
         f.write("\n".join(md) + "\n")

@@ -1,12 +1,18 @@
 #!/usr/bin/env bash
 # Runs the kernel benchmarks and regenerates bench/results/kernels.md + kernels.json.
-#   bench/run_kernels.sh [BUILD_DIR] [MIN_TIME_SECONDS] [REPETITIONS]
-# BUILD_DIR must hold a Release build with bench/gemm_bench and bench/conv_bench.
+#   bench/run_kernels.sh [BUILD_DIR] [MIN_TIME_SECONDS] [REPETITIONS] [NAME]
+# BUILD_DIR must hold a Release build with bench/gemm_bench and bench/conv_bench. NAME (default
+# kernels) names the report, NAME.md / NAME.json, and, for another name, the raw JSON
+# NAME_gemm_raw.json / NAME_conv_raw.json: a run on another CPU (kernels_zen3) does not
+# overwrite the reference machine's report.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 build="${1:-$root/build/release}"
 min_time="${2:-0.2}"
 reps="${3:-3}"
+name="${4:-kernels}"
+raw_prefix=""
+[ "$name" = kernels ] || raw_prefix="${name}_"
 out="$root/bench/results"
 mkdir -p "$out"
 tmp="$(mktemp -d)"
@@ -20,8 +26,8 @@ common=(--benchmark_min_time="$min_time" --benchmark_repetitions="$reps" --bench
   ${OSMI_GEMM_FILTER:+--benchmark_filter="$OSMI_GEMM_FILTER"}
 "$build/bench/conv_bench" "${common[@]}" --benchmark_out="$tmp/conv.json" --benchmark_out_format=json \
   ${OSMI_CONV_FILTER:+--benchmark_filter="$OSMI_CONV_FILTER"}
-cp "$tmp/gemm.json" "$out/gemm_raw.json"
-cp "$tmp/conv.json" "$out/conv_raw.json"
-(cd "$root" && /usr/bin/python3 bench/report_kernels.py "$out/kernels.md" "$out/kernels.json" \
+cp "$tmp/gemm.json" "$out/${raw_prefix}gemm_raw.json"
+cp "$tmp/conv.json" "$out/${raw_prefix}conv_raw.json"
+(cd "$root" && /usr/bin/python3 bench/report_kernels.py "$out/$name.md" "$out/$name.json" \
   "$tmp/gemm.json" "$tmp/conv.json")
-echo "wrote $out/kernels.md"
+echo "wrote $out/$name.md"

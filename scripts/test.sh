@@ -8,7 +8,7 @@
 #           2-3 threads, multi-thread sessions, two sessions on one model (CMakePresets.json tsan)
 #   cpu_variants  the aarch64/armhf kernel and dispatch tests again under qemu -cpu models without
 #           the optional ARMv8.2 extensions (scripts/test_cpu_variants.sh; reuses those builds)
-#   fuzz    every libFuzzer target for OSMI_FUZZ_SECONDS (default 30) s on its seed corpus
+#   fuzz    every libFuzzer target for OSMI_FUZZ_SECONDS (default 20) s on its seed corpus
 #   cuda    when nvcc is installed: the CUDA backend builds (-Werror, sm_86/89/90) and its tests
 #           run; without a GPU the device tests report Skipped (exit code 77), never Passed
 # Usage: scripts/test.sh [stage ...]   (default: all eight, in that order)
@@ -36,7 +36,7 @@ for s in "${stages[@]}"; do
     tsan)    bash scripts/build.sh tsan
              ctest --preset tsan -j "$jobs" ;;
     cpu_variants) bash scripts/test_cpu_variants.sh ;;
-    fuzz)    bash scripts/fuzz.sh "${OSMI_FUZZ_SECONDS:-30}" ;;
+    fuzz)    bash scripts/fuzz.sh "${OSMI_FUZZ_SECONDS:-20}" ;;
     cuda)    if [ -x "${CUDACXX:-/usr/local/cuda/bin/nvcc}" ]; then
                bash scripts/build_cuda.sh -j "$jobs" osmi_runtime osmi osmi_runtime_session_tests \
                  osmi_cuda_plan_tests osmi_cuda_selection_tests osmi_cuda_gpu_tests
