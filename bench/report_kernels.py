@@ -61,10 +61,10 @@ def table(r, family, peers, isa="avx512", wino=False):
         rows.setdefault((shape, t), {})[impl] = (g, peak, count)
     # isa: the best ISA of the host, whose rows are "ours"; on an AVX2-only host (no ours_avx512
     # rows) the AVX2 rows are ours and the forced-AVX2 columns would repeat them.
-    base, w512, w2 = f"ours_{isa}", f"ours_winograd_{isa}", "ours_winograd_avx2"
+    base, wbest, w2 = f"ours_{isa}", f"ours_winograd_{isa}", "ours_winograd_avx2"
     lower = isa != "avx2"
-    impls = [base] + ([w512] if wino else []) + (["ours_avx2"] + ([w2] if wino else []) if lower else []) + peers
-    ratios = [(base, p) for p in peers] + ([(w512, p) for p in peers] + [(w512, base)] if wino else [])
+    impls = [base] + ([wbest] if wino else []) + (["ours_avx2"] + ([w2] if wino else []) if lower else []) + peers
+    ratios = [(base, p) for p in peers] + ([(wbest, p) for p in peers] + [(wbest, base)] if wino else [])
     short = lambda a: a.replace("ours_", "").replace(f"_{isa}", "")
     head = ["shape", "thr"] + [f"{i} GF/s" for i in impls] + [f"{short(a) if a != base else 'ours'}/{b if b != base else 'direct'}" for a, b in ratios] + \
            ["ours % peak"] + (["winograd % peak (effective)"] if wino else []) + (["avx2 % avx2-peak"] if lower else [])
@@ -77,7 +77,7 @@ def table(r, family, peers, isa="avx512", wino=False):
             cells.append(f"{d[a][0] / d[b][0]:.2f}×" if a in d and b in d else "—")
         cells.append(f"{100 * d[base][0] / d[base][1]:.0f}%" if base in d else "—")
         if wino:
-            cells.append(f"{100 * d[w512][0] / d[w512][1]:.0f}%" if w512 in d else "—")
+            cells.append(f"{100 * d[wbest][0] / d[wbest][1]:.0f}%" if wbest in d else "—")
         if lower:
             cells.append(f"{100 * d['ours_avx2'][0] / d['ours_avx2'][1]:.0f}%" if "ours_avx2" in d else "—")
         lines.append("| " + " | ".join(cells) + " |")

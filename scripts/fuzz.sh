@@ -20,15 +20,30 @@ done
 ASAN_OPTIONS=detect_leaks=0 "$B/converter/osmi-convert" --weights tests/data/e2e_tiny/checkpoint.safetensors \
   -o "$B/corpus/fuzz_model_loader/tiny.osmi" >/dev/null
 cp tests/data/e2e_tiny/checkpoint.safetensors "$B/corpus/fuzz_safetensors/tiny.safetensors"
-status=0
-for t in fuzz_model_loader fuzz_safetensors fuzz_darknet fuzz_npy fuzz_ply; do
-  log="$B/artifacts/$t/log.txt"
+# One libFuzzer process per target, up to one per CPU at once: each is single-threaded, so on a
+# 2-core CI host the five targets take three rounds of SECS instead of five.
+run_target() {
+  local t=$1 log="$B/artifacts/$1/log.txt"
   if "$B/fuzz/$t" "$B/corpus/$t" -seed="${OSMI_FUZZ_SEED:-1}" -max_total_time="$SECS" -timeout=20 -rss_limit_mb=3072 \
        -max_len=1100000 -print_final_stats=1 -artifact_prefix="$B/artifacts/$t/" >"$log" 2>&1; then
     runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
     echo "fuzz: $t ok, $runs executions in ${SECS}s"
   else
-    echo "fuzz: $t FAILED (see $log)"; tail -20 "$log"; status=1
+    echo "fuzz: $t FAILED (see $log)"; tail -20 "$log"; return 1
   fi
+}
+targets=(fuzz_model_loader fuzz_safetensors fuzz_darknet fuzz_npy fuzz_ply)
+par="$(nproc)"
+status=0
+for ((i = 0; i < ${#targets[@]}; i += par)); do
+  pids=()
+  for t in "${targets[@]:i:par}"; do
+    run_target "$t" > "$B/artifacts/$t/summary.txt" 2>&1 &
+    pids+=($!)
+  done
+  for j in "${!pids[@]}"; do
+    wait "${pids[$j]}" || status=1
+  done
+  for t in "${targets[@]:i:par}"; do cat "$B/artifacts/$t/summary.txt"; done
 done
 exit $status

@@ -1,7 +1,5 @@
 #include "converted_weights.h"
 
-#include <sys/mman.h>
-
 #include <algorithm>
 #include <new>
 
@@ -18,7 +16,7 @@ WeightBuffer::WeightBuffer(size_t floats) : n_(floats) {
 
 WeightBuffer::~WeightBuffer() {
   // Freed memory leaves any lock with it only when it is unmapped; unlock first either way.
-  if (locks_ > 0) ::munlock(p_, bytes());
+  if (locks_ > 0) unlock_region(p_, bytes());
   ::operator delete(p_, std::align_val_t(64));
 }
 
@@ -34,7 +32,7 @@ Status WeightBuffer::lock() {
 
 void WeightBuffer::unlock() {
   std::lock_guard<std::mutex> g(mu_);
-  if (locks_ > 0 && --locks_ == 0 && n_ > 0) ::munlock(p_, bytes());
+  if (locks_ > 0 && --locks_ == 0) unlock_region(p_, bytes());
 }
 
 std::shared_ptr<WeightBuffer> ConvertedWeightCache::get(int tensor, int layout, size_t floats,

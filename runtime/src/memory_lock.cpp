@@ -20,4 +20,8 @@ Status lock_region(const void* p, size_t bytes, const char* what) {
   return Status::Ok();
 }
 
+void unlock_region(const void* p, size_t bytes) {
+  if (bytes != 0) (void)::munlock(p, bytes);
+}
+
 }  // namespace osmi::detail

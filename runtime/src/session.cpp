@@ -76,12 +76,12 @@ struct Session::Impl {
   ~Impl() {
     // Unlock what this session locked and will free (weights stay locked: see session.h).
     if (backend && options.lock_memory) {
-      for (const auto& r : backend->scratch_regions()) ::munlock(r.first, r.second);
+      for (const auto& r : backend->scratch_regions()) detail::unlock_region(r.first, r.second);
       backend->unlock_converted_weights();  // counted: other Sessions' locks on shared ones stay
     }
     backend.reset();
     pool.reset();
-    if (locked_arena) ::munlock(arena, arena_size);
+    if (locked_arena) detail::unlock_region(arena, arena_size);
     if (owns_arena) ::operator delete(arena, std::align_val_t(owned_alignment));
   }
   // Tensor index of `name` if it is an arena tensor of `kind`, else -1.
