@@ -24,8 +24,13 @@ build() {
 }
 
 # variant <label> <qemu> <cpu> <sysroot> <gtest filter> <binaries...> -- each binary runs with the
-# OSMI_* variables the caller exported for this variant.
-variant() {
+# OSMI_* variables the caller exported for this variant. Variants run side by side, up to $jobs at
+# once (each qemu process is one emulated test binary, mostly single-threaded); their reports are
+# printed in order once all have finished (finish).
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+n_variants=0
+variant_run() {
   local label=$1 qemu=$2 cpu=$3 root=$4 filter=$5; shift 5
   local t0 rc=0 bin out
   t0=$(date +%s)
@@ -40,8 +45,22 @@ variant() {
     echo "  ok    $label ($(( $(date +%s) - t0 )) s)"
   else
     echo "  FAIL  $label ($(( $(date +%s) - t0 )) s)"
-    failed+=("$label")
   fi
+  return $rc
+}
+variant() {
+  local i=$n_variants
+  n_variants=$((n_variants + 1))
+  while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do wait -n || true; done
+  ( if variant_run "$@" > "$tmp/$i.log" 2>&1; then echo ok > "$tmp/$i.rc"; else echo "$1" > "$tmp/$i.rc"; fi ) &
+}
+finish() {
+  wait
+  local i
+  for ((i = 0; i < n_variants; ++i)); do
+    cat "$tmp/$i.log"
+    if [ "$(cat "$tmp/$i.rc" 2>/dev/null)" != ok ]; then failed+=("$(head -1 "$tmp/$i.rc" 2>/dev/null || echo "variant $i")"); fi
+  done
 }
 
 for arch in "${arches[@]}"; do
@@ -103,6 +122,7 @@ for arch in "${arches[@]}"; do
   esac
 done
 
+finish
 echo "== cpu variants: $(( $(date +%s) - t_all )) s in all"
 if [ ${#failed[@]} -gt 0 ]; then
   printf 'FAILED: %s\n' "${failed[@]}" >&2
