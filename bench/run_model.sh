@@ -2,14 +2,15 @@
 # Whole-model benchmark (issue 4): `osmi bench` on the paper config (B = 1, 139 GMAC) next to the
 # PyTorch 1.13 reference at its best (bench/model_peer.py) on the same checkpoint, at 1 and 2
 # threads, in one run, with the FMA peak measured in the same run (gemm_bench's probe).
-# Writes bench/results/model.md and model.json.
-#   bench/run_model.sh [BUILD_DIR=build/release] [OSMI_ITERS=10] [TORCH_RUNS=5]
+# Writes bench/results/NAME.md and NAME.json (NAME default: model; e.g. model_zen3 for another host).
+#   bench/run_model.sh [BUILD_DIR=build/release] [OSMI_ITERS=10] [TORCH_RUNS=5] [NAME=model]
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
 B="${1:-build/release}"
 ITERS="${2:-10}"
 RUNS="${3:-5}"
+NAME="${4:-model}"
 CFG="${OSMI_MODEL_CONFIG:-paper}"   # another config (tiny, demo) only to try the script quickly
 for t in tools/osmi converter/osmi-convert bench/gemm_bench; do
   [ -x "$B/$t" ] || { echo "run_model.sh: $B/$t is missing (build a Release tree first)" >&2; exit 1; }
@@ -34,5 +35,5 @@ done
 load_after=$(cut -d' ' -f1-3 /proc/loadavg)
 /usr/bin/python3 bench/report_model.py --peak "$tmp/peak.txt" --osmi "$tmp/osmi_1.json" "$tmp/osmi_2.json" \
   --torch "$tmp/torch.json" --count "$tmp/count.json" --config "$CFG" --load "$load_before" "$load_after" \
-  --md bench/results/model.md --json bench/results/model.json
-echo "wrote bench/results/model.md"
+  --md "bench/results/$NAME.md" --json "bench/results/$NAME.json"
+echo "wrote bench/results/$NAME.md"
