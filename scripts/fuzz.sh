@@ -21,7 +21,7 @@ ASAN_OPTIONS=detect_leaks=0 "$B/converter/osmi-convert" --weights tests/data/e2e
   -o "$B/corpus/fuzz_model_loader/tiny.osmi" >/dev/null
 cp tests/data/e2e_tiny/checkpoint.safetensors "$B/corpus/fuzz_safetensors/tiny.safetensors"
 # One libFuzzer process per target, up to one per CPU at once: each is single-threaded, so on a
-# 2-core CI host the five targets take three rounds of SECS instead of five.
+# 2-core CI host the five targets take three times SECS instead of five (scripts/parallel.sh).
 run_target() {
   local t=$1 log="$B/artifacts/$1/log.txt"
   if "$B/fuzz/$t" "$B/corpus/$t" -seed="${OSMI_FUZZ_SEED:-1}" -max_total_time="$SECS" -timeout=20 -rss_limit_mb=3072 \
@@ -33,17 +33,6 @@ run_target() {
   fi
 }
 targets=(fuzz_model_loader fuzz_safetensors fuzz_darknet fuzz_npy fuzz_ply)
-par="$(nproc)"
-status=0
-for ((i = 0; i < ${#targets[@]}; i += par)); do
-  pids=()
-  for t in "${targets[@]:i:par}"; do
-    run_target "$t" > "$B/artifacts/$t/summary.txt" 2>&1 &
-    pids+=($!)
-  done
-  for j in "${!pids[@]}"; do
-    wait "${pids[$j]}" || status=1
-  done
-  for t in "${targets[@]:i:par}"; do cat "$B/artifacts/$t/summary.txt"; done
-done
-exit $status
+source scripts/parallel.sh
+for t in "${targets[@]}"; do par_run "$t" run_target "$t"; done
+par_wait

@@ -25,11 +25,10 @@ build() {
 
 # variant <label> <qemu> <cpu> <sysroot> <gtest filter> <binaries...> -- each binary runs with the
 # OSMI_* variables the caller exported for this variant. Variants run side by side, up to $jobs at
-# once (each qemu process is one emulated test binary, mostly single-threaded); their reports are
-# printed in order once all have finished (finish).
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
-n_variants=0
+# once (each qemu process is one emulated test binary, mostly single-threaded; scripts/parallel.sh);
+# their reports are printed in order once all have finished.
+par_jobs="$jobs"
+source scripts/parallel.sh
 variant_run() {
   local label=$1 qemu=$2 cpu=$3 root=$4 filter=$5; shift 5
   local t0 rc=0 bin out
@@ -48,20 +47,7 @@ variant_run() {
   fi
   return $rc
 }
-variant() {
-  local i=$n_variants
-  n_variants=$((n_variants + 1))
-  while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do wait -n || true; done
-  ( if variant_run "$@" > "$tmp/$i.log" 2>&1; then echo ok > "$tmp/$i.rc"; else echo "$1" > "$tmp/$i.rc"; fi ) &
-}
-finish() {
-  wait
-  local i
-  for ((i = 0; i < n_variants; ++i)); do
-    cat "$tmp/$i.log"
-    if [ "$(cat "$tmp/$i.rc" 2>/dev/null)" != ok ]; then failed+=("$(head -1 "$tmp/$i.rc" 2>/dev/null || echo "variant $i")"); fi
-  done
-}
+variant() { par_run "$1" variant_run "$@"; }
 
 for arch in "${arches[@]}"; do
   case "$arch" in
@@ -122,7 +108,7 @@ for arch in "${arches[@]}"; do
   esac
 done
 
-finish
+par_wait || failed=("${PAR_FAILED[@]}")
 echo "== cpu variants: $(( $(date +%s) - t_all )) s in all"
 if [ ${#failed[@]} -gt 0 ]; then
   printf 'FAILED: %s\n' "${failed[@]}" >&2

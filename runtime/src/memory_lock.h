@@ -1,5 +1,6 @@
-// mlock with the runtime's one error message (and its munlock), shared by the Session (weights, arena, scratch) and
-// the converted-weight buffers that several Sessions of one Model hold together.
+// mlock with the runtime's one error message (and its munlock), shared by the Session (weights,
+// arena, scratch) and the converted-weight buffers that several Sessions of one Model hold
+// together.
 #pragma once
 
 #include <cstddef>
