@@ -54,6 +54,15 @@ foreach(src ${OSMI_KERNEL_SOURCES})
     list(APPEND OSMI_KERNEL_BUILD_SOURCES ${src})
   endif()
 endforeach()
+# The Winograd transforms are plain C++ left to the vectoriser. Under the default
+# -ftrapping-math GCC will not if-convert LeakyReLU's `v > 0 ? v : v * slope` (the ordered
+# compare may raise FE_INVALID), so their fused epilogue stayed a scalar branch per pixel: 80% of
+# the output transform, a quarter of a 320x240 Winograd layer on AVX2 (perf). Nothing here reads
+# FP exception flags, and the flag changes no value, only what the compiler may speculate.
+set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/winograd_f2x3_transforms.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/winograd_f2x3_transforms__avx2.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/winograd_f2x3_transforms__avx512.cpp
+  APPEND PROPERTY COMPILE_OPTIONS -fno-trapping-math)
 add_library(osmi_kernels STATIC ${OSMI_KERNEL_BUILD_SOURCES})
 target_include_directories(osmi_kernels PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_definitions(osmi_kernels PUBLIC
