@@ -80,6 +80,8 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
   Status s = graph::build_osmi3d_graph(config, read_weights ? &weights : nullptr, &g);
   if (!s.ok()) return s;
   weights.clear();  // the graph holds its own (folded) copies
+  int winograd_added = 0;
+  if (o.winograd_weights && !(s = add_winograd_weights(&g, &winograd_added)).ok()) return s;
   if (!(s = pack_weights(&g)).ok()) return s;
 
   GraphLifetimes lifetimes;
@@ -95,6 +97,7 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
   sum.tensors = g.tensors.size();
   sum.text_encoder = text_encoder;
   sum.concurrent_branches = lifetimes.branches;
+  sum.winograd_weights = winograd_added;
   for (const graph::Tensor& t : g.tensors)
     if (t.kind == graph::TensorKind::Weight)
       sum.weights_bytes = format::align_up(sum.weights_bytes, format::kDataAlignment) + t.bytes();
@@ -124,6 +127,7 @@ std::string summary_line(const ConvertOptions& o, const ConvertSummary& s) {
          " B vs lower bound " + grouped(s.lower_bound_bytes) + " B (" + ratio + "x), weights " +
          grouped(s.weights_bytes) + " B" +
          (s.concurrent_branches ? ", DarkNets planned to run side by side" : "") +
+         (s.winograd_weights ? ", Winograd weights of " + std::to_string(s.winograd_weights) + " convs stored" : "") +
          (s.text_encoder.empty() ? "" : ", text encoder " + s.text_encoder);
 }
 

@@ -23,6 +23,9 @@ struct ConvertOptions {
   // runs them one after the other (smaller arena: 71 vs 118 MB for the paper config). Default:
   // their buffers are kept apart so that a session with 2 threads runs them side by side.
   bool sequential_plan = false;
+  // Also store each Winograd conv's transformed weights (weight_packing.h add_winograd_weights):
+  // a bigger file, no conversion and no converted copy at Session create.
+  bool winograd_weights = false;
 };
 
 struct ConvertSummary {
@@ -36,6 +39,7 @@ struct ConvertSummary {
   size_t tensors = 0;
   std::string text_encoder;  // recorded offline text encoder; empty = none
   bool concurrent_branches = false;  // the plan keeps the two DarkNets' buffers apart
+  int winograd_weights = 0;  // Conv2d ops given a stored Winograd transform
 };
 
 // Plans the graph's arena and checks the plan with the independent overlap checker.

@@ -10,8 +10,12 @@ namespace {
 
 constexpr const char* kUsage =
     "usage: osmi-convert --weights W.safetensors [--config C.json] [--darknet-img D.weights] "
-    "[--darknet-seg D.weights] [--sequential-plan] -o M.osmi\n"
-    "       osmi-convert --plan-only (--config C.json | --weights W.safetensors) [--sequential-plan]\n";
+    "[--darknet-seg D.weights] [--sequential-plan] [--winograd-weights] -o M.osmi\n"
+    "       osmi-convert --plan-only (--config C.json | --weights W.safetensors) [--sequential-plan]\n"
+    "                    [--winograd-weights]\n"
+    "  --winograd-weights  also store the Winograd transform of every 3x3 stride-1 conv the CPU\n"
+    "                      runtime runs as Winograd (16/9 of those weights, +1.14 GB for the paper\n"
+    "                      config), so a Session maps it instead of converting it at create\n";
 
 int fail(const std::string& message) {
   std::fprintf(stderr, "osmi-convert: %s\n", message.c_str());
@@ -39,6 +43,10 @@ int main(int argc, char** argv) {
     }
     if (arg == "--sequential-plan") {  // smaller arena; the DarkNets then never run side by side
       o.sequential_plan = true;
+      continue;
+    }
+    if (arg == "--winograd-weights") {
+      o.winograd_weights = true;
       continue;
     }
     auto it = valued.find(arg);

@@ -5,6 +5,7 @@
 
 #include "osmi/format.h"
 #include "osmi/kernels/conv.h"
+#include "osmi/kernels/conv_winograd.h"
 #include "osmi/kernels/gemm.h"
 
 namespace osmi::convert {
@@ -75,6 +76,39 @@ Status pack_weights(graph::Graph* g) {
       kernels::pack_conv_weight(cs, w.data.data(), packed.data());
     }
     w.data = std::move(packed);
+  }
+  return Status::Ok();
+}
+
+Status add_winograd_weights(graph::Graph* g, int* added) {
+  *added = 0;
+  for (graph::Op& op : g->ops) {
+    const auto* o = std::get_if<graph::Conv2dOpts>(&op.options);
+    if (!o || op.weights.size() != 2 || op.inputs.empty()) continue;
+    const graph::Tensor& x = g->tensors[op.inputs[0]];
+    const graph::Tensor& w = g->tensors[op.weights[0]];
+    const kernels::Conv2dShape cs{static_cast<int>(x.shape[0]), static_cast<int>(x.shape[1]),
+                                  static_cast<int>(x.shape[2]), static_cast<int>(w.shape[0]),
+                                  o->kernel, o->stride};
+    if (!kernels::conv_winograd_pays(cs)) continue;
+    if (w.packing != format::kPackingRowMajor)
+      return Status(StatusCode::kInternal, "winograd: weight '" + w.name + "' is already packed");
+    graph::Tensor u;
+    u.name = w.name + ".winograd_u";
+    u.kind = graph::TensorKind::Weight;
+    u.shape = {w.shape[0], w.shape[1], 4, 4};
+    u.packing = format::kPackingWinogradF2x3;
+    if (!w.data.empty()) {
+      if (static_cast<int64_t>(w.data.size()) != w.numel())
+        return Status(StatusCode::kInternal, "winograd: weight '" + w.name + "' has no data");
+      u.data.resize(kernels::conv_winograd_weight_floats(cs));
+      kernels::pack_conv_weight_winograd(cs, w.data.data(), u.data.data());
+    }
+    if (u.stored_floats() != kernels::conv_winograd_weight_floats(cs))
+      return Status(StatusCode::kInternal, "winograd: size of '" + u.name + "' disagrees with the kernels");
+    op.weights.push_back(static_cast<int>(g->tensors.size()));
+    g->tensors.push_back(std::move(u));  // invalidates x and w, read no more
+    ++*added;
   }
   return Status::Ok();
 }

@@ -20,4 +20,11 @@ namespace osmi::convert {
 // A weight claimed by two ops in different layouts is an error naming it.
 Status pack_weights(graph::Graph* g);
 
+// `osmi-convert --winograd-weights`: gives every Conv2d the optimized runtime runs as Winograd
+// (kernels::conv_winograd_pays: 3x3, stride 1, >= 16 input channels) a third weight
+// "<weight name>.winograd_u" [Cout,Cin,4,4] in kPackingWinogradF2x3, the transform a Session
+// would otherwise compute at create (kernels::pack_conv_weight_winograd, the same bits). Run
+// before pack_weights, on the row-major weights. Returns the number of tensors added.
+Status add_winograd_weights(graph::Graph* g, int* added);
+
 }  // namespace osmi::convert

@@ -19,13 +19,17 @@ for t in fuzz_model_loader fuzz_safetensors fuzz_darknet fuzz_npy fuzz_ply; do
 done
 ASAN_OPTIONS=detect_leaks=0 "$B/converter/osmi-convert" --weights tests/data/e2e_tiny/checkpoint.safetensors \
   -o "$B/corpus/fuzz_model_loader/tiny.osmi" >/dev/null
+# and with stored Winograd weights (a third Conv2d weight, checked against the first at load;
+# 1.8 MB, hence -max_len below)
+ASAN_OPTIONS=detect_leaks=0 "$B/converter/osmi-convert" --weights tests/data/e2e_tiny/checkpoint.safetensors \
+  --winograd-weights -o "$B/corpus/fuzz_model_loader/tiny_winograd.osmi" >/dev/null
 cp tests/data/e2e_tiny/checkpoint.safetensors "$B/corpus/fuzz_safetensors/tiny.safetensors"
 # One libFuzzer process per target, up to one per CPU at once: each is single-threaded, so on a
 # 2-core CI host the five targets take three times SECS instead of five (scripts/parallel.sh).
 run_target() {
   local t=$1 log="$B/artifacts/$1/log.txt"
   if "$B/fuzz/$t" "$B/corpus/$t" -seed="${OSMI_FUZZ_SEED:-1}" -max_total_time="$SECS" -timeout=20 -rss_limit_mb=3072 \
-       -max_len=1100000 -print_final_stats=1 -artifact_prefix="$B/artifacts/$t/" >"$log" 2>&1; then
+       -max_len=1900000 -print_final_stats=1 -artifact_prefix="$B/artifacts/$t/" >"$log" 2>&1; then
     runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
     echo "fuzz: $t ok, $runs executions in ${SECS}s"
   else

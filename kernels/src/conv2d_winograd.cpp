@@ -276,6 +276,23 @@ void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* til
   }, packed, pool);
 }
 
+bool conv_winograd_u_matches(const Conv2dShape& s, const float* w, bool tiles12, const float* packed_u,
+                             int co, int ci) {
+  if (co < 0 || co >= s.cout || ci < 0 || ci >= s.cin) return false;
+  float u[16];
+  if (tiles12) {
+    const size_t kdim = static_cast<size_t>(s.cin) * 9;
+    winograd_u(w + ((static_cast<size_t>(co / kTile) * kdim + ci * 9) * kTile) + co % kTile, 3 * kTile, kTile, u);
+  } else {
+    winograd_u(w + (static_cast<size_t>(co) * s.cin + ci) * 9, 3, 1, u);
+  }
+  const size_t plane = static_cast<size_t>(ceil_div(s.cout, kTile)) * s.cin * kTile;
+  const float* p = packed_u + (static_cast<size_t>(co / kTile) * s.cin + ci) * kTile + co % kTile;
+  for (int xi = 0; xi < 16; ++xi)
+    if (std::memcmp(&p[xi * plane], &u[xi], sizeof(float)) != 0) return false;
+  return true;
+}
+
 size_t conv2d_winograd_scratch_floats(const Conv2dShape& s, int threads) {
   const int ntiles = ceil_div(s.h, 2) * ceil_div(s.w, 2);
   const int th = std::max(threads, 1);

@@ -183,8 +183,9 @@ struct Floats {
   ~Floats() { if (p) ::operator delete(p, std::align_val_t(64)); }
 };
 
-// kWinograd: conv_winograd.h's U matrices, never stored in a file (16/9 of the weight's size),
-// always converted here.
+// kWinograd: conv_winograd.h's U matrices (16/9 of the weight's size): a Conv2d's third weight
+// when the file has them (osmi-convert --winograd-weights, used in place), else converted here
+// from its first.
 enum class Layout { kPlain, kGemm, kConv, kWinograd };
 
 class CpuBackend final : public Backend {
@@ -290,7 +291,7 @@ uint32_t packing_of(Layout l) {
   switch (l) {
     case Layout::kGemm: return format::kPackingGemmPanel16;
     case Layout::kConv: return format::kPackingConvRowTile12;
-    case Layout::kWinograd: return UINT32_MAX;  // no file holds it
+    case Layout::kWinograd: return format::kPackingWinogradF2x3;
     case Layout::kPlain: break;
   }
   return format::kPackingRowMajor;
@@ -390,7 +391,9 @@ Status CpuBackend::convert_weights(const fb::Op& op, bool reference) {
   if (!reference && runs_packed(*model_, op)) {
     switch (op.options_type()) {
       case fb::OpOptions::Conv2dOptions:
-        layout[0] = runs_winograd(conv_shape(*model_, op)) ? Layout::kWinograd : Layout::kConv;
+        if (!runs_winograd(conv_shape(*model_, op))) layout[0] = Layout::kConv;
+        else if (n == 3) layout[2] = Layout::kWinograd;  // the file's U; weight 0 goes unread
+        else layout[0] = Layout::kWinograd;
         break;
       case fb::OpOptions::LinearOptions: layout[0] = Layout::kGemm; break;
       case fb::OpOptions::MultiHeadAttentionOptions:
@@ -404,7 +407,14 @@ Status CpuBackend::convert_weights(const fb::Op& op, bool reference) {
       default: break;
     }
   }
-  for (int i = 0; i < n; ++i) OSMI_RETURN_IF_ERROR(convert(op.weights()->Get(i), layout[static_cast<size_t>(i)]));
+  for (int i = 0; i < n; ++i) {
+    // A Conv2d's weight 0 when its U is read instead, and its U when it runs another kernel
+    // (reference mode, direct convolution): neither is read, so neither is converted.
+    if (op.options_type() == fb::OpOptions::Conv2dOptions && n == 3 &&
+        (i == 0 ? layout[2] == Layout::kWinograd : i == 2 && layout[2] != Layout::kWinograd))
+      continue;
+    OSMI_RETURN_IF_ERROR(convert(op.weights()->Get(i), layout[static_cast<size_t>(i)]));
+  }
   return Status::Ok();
 }
 
@@ -521,7 +531,8 @@ Step CpuBackend::bind(const fb::Op& op) {
       const bool wino = runs_winograd(s);
       float* sc = opt_scratch(op, wino ? k::conv2d_winograd_scratch_floats(s, threads_)
                                        : k::conv2d_scratch_floats(s, threads_), &extra);
-      return Step{PConvStep{s, in(op, 0), wino ? wwino(op, 0) : wc(op, 0), w(op, 1),
+      const int wslot = wino && op.weights()->size() == 3 ? 2 : 0;  // the file's U, if any
+      return Step{PConvStep{s, in(op, 0), wino ? wwino(op, wslot) : wc(op, 0), w(op, 1),
                             opt_in(op, o.has_residual(), 1), static_cast<k::Act>(o.activation()),
                             o.negative_slope(), out(op), sc, wino},
                   stage, extra};

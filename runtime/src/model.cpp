@@ -135,6 +135,7 @@ Status Model::Impl::verify(const unsigned char* img, size_t size, const LoadOpti
   OSMI_RETURN_IF_ERROR(detail::check_container(img, size, options.verify_checksum, &view));
   const fb::Model& root = *view.root;
   OSMI_RETURN_IF_ERROR(detail::check_graph(root, view.header.data_size));
+  OSMI_RETURN_IF_ERROR(detail::check_winograd_weights(root, view.data));
   // A model trained with a text encoder this build lacks would embed texts wrongly; refuse it
   // here rather than at the first text.
   if (root.text_encoder() && root.text_encoder()->size() > 0 &&

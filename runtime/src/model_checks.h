@@ -5,6 +5,8 @@
 //                    offsets inside the data section / arena), model inputs/outputs, every op's
 //                    arity and shapes (check_op), def-before-use and the memory plan (no two
 //                    arena tensors share bytes while both are live).
+//   check_winograd_weights: sampled data check of the optional pre-transformed Winograd
+//                    weights against the weights they were transformed from.
 // Every failure is a kInvalidModel Status with a one-line message naming the problem.
 //
 // Memory-plan rule the converter must follow: an arena tensor is live over the inclusive op
@@ -38,6 +40,11 @@ Status check_container(const unsigned char* image, size_t size, bool verify_chec
 // `data_size`: bytes of the weights section every Weight tensor must fit in.
 Status check_graph(const fb::Model& model, uint64_t data_size);
 
+// After check_graph, with the weights section `data`: each Conv2d's optional Winograd U
+// (weight 2) is this runtime's transform of its weight 0, on sampled channel pairs, bit for bit
+// (winograd_weight_check.cpp).
+Status check_winograd_weights(const fb::Model& model, const unsigned char* data);
+
 // Arity, tensor kinds and shapes of op `index` against its options (schema comments), including
 // the scratch size the kernels need. Assumes check_graph's tensor pass succeeded (indices of the
 // op are checked here before use).
@@ -59,11 +66,13 @@ Status out_of_memory(const char* what, std::string_view name, size_t arena_bytes
 // "[2,3,4]"
 std::string shape_text(const std::vector<int64_t>& dims);
 
-// "RowMajor", "GemmPanel16", "ConvRowTile12" (format.h kPacking*), "unknown" otherwise.
+// "RowMajor", "GemmPanel16", "ConvRowTile12", "WinogradF2x3" (format.h kPacking*), "unknown"
+// otherwise.
 const char* packing_name(uint32_t packing);
 // Stored bytes of an F32 weight of logical `shape` in `packing`: product(shape)*4 for RowMajor,
 // ceil(shape[0]/16)*16*product(shape[1:])*4 for GemmPanel16 (rank >= 2) and
-// ceil(shape[0]/12)*12*product(shape[1:])*4 for ConvRowTile12 (rank 4). False on an unknown
+// ceil(shape[0]/12)*12*product(shape[1:])*4 for ConvRowTile12 (rank 4) and WinogradF2x3 (rank
+// 4, [Cout,Cin,4,4]). False on an unknown
 // packing, a wrong rank, a non-positive dim or a size that overflows (>= 2^62).
 bool packed_weight_bytes(uint32_t packing, const std::vector<int64_t>& shape, uint64_t* bytes);
 

@@ -199,9 +199,12 @@ Status check_packings(const OpChecker& c) {
       packed_id = format::kPackingGemmPanel16; slots = {0, 2, 4, 6, 8, 10}; break;
     default: break;
   }
+  const bool conv = c.op().options_type() == fb::OpOptions::Conv2dOptions;
   for (size_t i = 0; i < c.n_w(); ++i) {
     const uint32_t p = c.packing(c.w(i));
     if (p == format::kPackingRowMajor) continue;
+    // A Conv2d's optional third weight is its Winograd U (check_conv checks its shape).
+    if (conv && i == 2 && p == format::kPackingWinogradF2x3) continue;
     bool ok = false;
     for (size_t s : slots) ok = ok || (s == i && p == packed_id);
     if (!ok) {
@@ -209,7 +212,8 @@ Status check_packings(const OpChecker& c) {
                     std::to_string(p) + " (" + packing_name(p) + "), but this op reads it as " +
                     (std::find(slots.begin(), slots.end(), i) != slots.end()
                          ? std::string(packing_name(packed_id)) + " or RowMajor"
-                         : std::string("RowMajor")));
+                     : conv && i == 2 ? std::string("WinogradF2x3")
+                                      : std::string("RowMajor")));
     }
   }
   for (size_t i = 0; i < c.n_in(); ++i) {
@@ -225,13 +229,27 @@ Status check_conv(const OpChecker& c, const fb::Conv2dOptions& o) {
   if (o.kernel() < 1 || o.stride() < 1) return c.fail("kernel and stride must be >= 1");
   if (!known_activation(o.activation())) return c.fail("unknown activation");
   if (!std::isfinite(o.negative_slope())) return c.fail("negative_slope is not finite");
-  OSMI_RETURN_IF_ERROR(c.arity(o.has_residual() ? 2 : 1, 1, 2));
+  // weights: [weight, bias] or [weight, bias, winograd_u]
+  OSMI_RETURN_IF_ERROR(c.arity(o.has_residual() ? 2 : 1, 1, c.n_w() == 3 ? 3 : 2));
   OSMI_RETURN_IF_ERROR(c.expect_rank("input 0", c.in(0), 3));
   OSMI_RETURN_IF_ERROR(c.expect_rank("weight 0", c.w(0), 4));
   const Dims x = c.shape(c.in(0));
   const int64_t cout = c.shape(c.w(0))[0], k = o.kernel(), s = o.stride();
   OSMI_RETURN_IF_ERROR(c.expect_w(0, {cout, x[0], k, k}));
   OSMI_RETURN_IF_ERROR(c.expect_w(1, {cout}));
+  if (c.n_w() == 3) {
+    if (k != 3 || s != 1) {
+      return c.fail("has a Winograd weight (weight 2 " + c.name(c.w(2)) + ") but is a " +
+                    std::to_string(k) + "x" + std::to_string(k) + " stride-" + std::to_string(s) +
+                    " conv; Winograd F(2x2, 3x3) needs 3x3 stride 1");
+    }
+    if (c.packing(c.w(2)) != format::kPackingWinogradF2x3) {
+      return c.fail("weight 2 " + c.name(c.w(2)) + " has packing " + std::to_string(c.packing(c.w(2))) +
+                    " (" + packing_name(c.packing(c.w(2))) + "); a Conv2d's third weight must be "
+                    "WinogradF2x3");
+    }
+    OSMI_RETURN_IF_ERROR(c.expect_w(2, {cout, x[0], 4, 4}));
+  }
   const int64_t ho = (x[1] + 2 * (k / 2) - k) / s + 1, wo = (x[2] + 2 * (k / 2) - k) / s + 1;
   if (x[1] + 2 * (k / 2) < k || x[2] + 2 * (k / 2) < k) return c.fail("input is smaller than the kernel");
   OSMI_RETURN_IF_ERROR(c.expect_out(0, {cout, ho, wo}));

@@ -21,7 +21,8 @@ gtest_discover_tests(osmi_converter_tests TEST_PREFIX "converter." DISCOVERY_TIM
 # The CLI is run through a shell, where CMake adds no cross emulator: spell it out.
 list(JOIN CMAKE_CROSSCOMPILING_EMULATOR " " osmi_convert_emu)
 string(STRIP "${osmi_convert_emu} $<TARGET_FILE:osmi-convert>" osmi_convert_cmd)
-add_executable(osmi_convert_e2e_tests ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.cpp)
+add_executable(osmi_convert_e2e_tests ${CMAKE_CURRENT_SOURCE_DIR}/e2e_test.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/winograd_weights_test.cpp)
 target_compile_definitions(osmi_convert_e2e_tests PRIVATE
   OSMI_SOURCE_DIR="${PROJECT_SOURCE_DIR}" OSMI_PYTHON="${OSMI_PYTHON}"
   OSMI_CONVERT_BIN="${osmi_convert_cmd}")

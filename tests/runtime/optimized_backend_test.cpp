@@ -235,8 +235,8 @@ TEST(OptimizedBackend, PackedSizesAndLayoutsAreVerified) {
   {  // unknown id
     GraphBuilder g = all_ops(1);
     g.pack_weights();
-    g.tensors[tensor(g, "conv1.weight")].packing = 3;
-    expect_rejected(g, "tensor 'conv1.weight' uses weight packing 3, which this runtime does not support");
+    g.tensors[tensor(g, "conv1.weight")].packing = format::kPackingWinogradF2x3 + 1;  // first unknown
+    expect_rejected(g, "tensor 'conv1.weight' uses weight packing 4, which this runtime does not support");
   }
   {  // conv layout on a Linear weight (sizes consistent for the claimed layout)
     GraphBuilder g = all_ops(1);

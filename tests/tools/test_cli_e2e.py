@@ -120,5 +120,22 @@ v2 = np.array(out2["vertices"]); n2 = np.array(out2["vertices_normalized"])
 check(np.allclose(v2, n2 * [2 * W, 3 * H], rtol=0, atol=1e-9), "resized input: vertices = normalized * original size")
 check(np.array(Image.open(mask_path)).shape == (3 * H, 2 * W), "resized input: mask at original size")
 
+# osmi-convert --winograd-weights: the same model with each Winograd conv's transform stored.
+# Same outputs bit for bit (the runtime's own transform, read instead of computed), same counts,
+# a bigger file, and osmi info reports the stored transforms.
+model_w = os.path.join(tmp, "m_winograd.osmi")
+run(convert, "--weights", ckpt, "--winograd-weights", "-o", model_w)
+info_w = json.loads(run(osmi, "info", model_w, "--json"))
+check(info_w["winograd_weight_tensors"] > 0 and info["winograd_weight_tensors"] == 0,
+      f"--winograd-weights: info reports {info_w['winograd_weight_tensors']} stored transforms (plain file 0)")
+# Each transform is 16 planes x 4 bytes x ..., a multiple of the 64-byte alignment: exact growth.
+check(info_w["weights_bytes"] == info["weights_bytes"] + info_w["winograd_weight_bytes"],
+      "--winograd-weights: the weights section grows by exactly the stored transforms")
+check(all(info_w[k] == info[k] for k in ("param_count", "weight_scalars", "macs", "arena_bytes")),
+      "--winograd-weights: same params, weight scalars, MACs and arena")
+out_w = json.loads(run(*([a if a != model else model_w for a in args] + ["--mask", mask_path])))
+check(out_w["vertices_normalized"] == out["vertices_normalized"],
+      "--winograd-weights: osmi run vertices identical to the plain file's")
+
 print(f"{len(failures)} failed" if failures else "all checks passed")
 sys.exit(1 if failures else 0)

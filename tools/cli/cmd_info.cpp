@@ -51,6 +51,8 @@ int cmd_info(const std::vector<std::string>& argv) {
   for (int t : *g.outputs()) io_out.push_back({{"name", g.tensors()->Get(t)->name()->str()}, {"shape", shape_of(t)}});
 
   const uint64_t arena = g.plan()->arena_bytes(), lower = g.plan()->lower_bound_bytes();
+  int wino_tensors = 0;
+  const uint64_t wino_bytes = winograd_weight_bytes(g, &wino_tensors);
   nlohmann::json j = {
       {"file", path},
       {"file_bytes", model->file_size()},
@@ -75,6 +77,8 @@ int cmd_info(const std::vector<std::string>& argv) {
       {"arena_over_lower_bound", lower ? double(arena) / double(lower) : 0.0},
       {"session_arena_bytes", model->arena_bytes()},
       {"weights_bytes", model->data_size()},
+      {"winograd_weight_bytes", wino_bytes},
+      {"winograd_weight_tensors", wino_tensors},
       {"inputs", io_in},
       {"outputs", io_out},
       {"ops", ops},
@@ -96,7 +100,11 @@ int cmd_info(const std::vector<std::string>& argv) {
   std::printf("arena        %llu bytes (lower bound %llu, ratio %.3f); session needs %zu\n",
               (unsigned long long)arena, (unsigned long long)lower, lower ? double(arena) / lower : 0.0,
               model->arena_bytes());
-  std::printf("weights      %zu bytes\n", model->data_size());
+  std::printf("weights      %zu bytes", model->data_size());
+  if (wino_tensors)
+    std::printf(" (%llu of them the stored Winograd transforms of %d convs)", (unsigned long long)wino_bytes,
+                wino_tensors);
+  std::printf("\n");
   for (const auto& x : io_in) std::printf("input        %s %s\n", x["name"].get<std::string>().c_str(), x["shape"].dump().c_str());
   for (const auto& x : io_out) std::printf("output       %s %s\n", x["name"].get<std::string>().c_str(), x["shape"].dump().c_str());
   return 0;

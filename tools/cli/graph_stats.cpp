@@ -1,5 +1,7 @@
 #include "cli/graph_stats.h"
 
+#include "osmi/format.h"
+
 #include "osmi/osmi_model_generated.h"
 
 namespace osmi::cli {
@@ -66,8 +68,23 @@ uint64_t graph_macs(const fb::Model& m) {
 
 uint64_t weight_scalars(const fb::Model& m) {
   uint64_t total = 0;
-  for (flatbuffers::uoffset_t i = 0; i < m.tensors()->size(); ++i)
-    if (m.tensors()->Get(i)->kind() == fb::TensorKind::Weight) total += numel(m, static_cast<int>(i));
+  for (flatbuffers::uoffset_t i = 0; i < m.tensors()->size(); ++i) {
+    const fb::Tensor& t = *m.tensors()->Get(i);
+    if (t.kind() == fb::TensorKind::Weight && t.packing() != format::kPackingWinogradF2x3)
+      total += numel(m, static_cast<int>(i));
+  }
+  return total;
+}
+
+uint64_t winograd_weight_bytes(const fb::Model& m, int* tensors) {
+  uint64_t total = 0;
+  *tensors = 0;
+  for (const fb::Tensor* t : *m.tensors()) {
+    if (t->kind() == fb::TensorKind::Weight && t->packing() == format::kPackingWinogradF2x3) {
+      total += t->size();
+      ++*tensors;
+    }
+  }
   return total;
 }
 

@@ -10,6 +10,9 @@ namespace osmi::cli {
 
 uint64_t op_macs(const fb::Model& m, const fb::Op& op);
 uint64_t graph_macs(const fb::Model& m);
-uint64_t weight_scalars(const fb::Model& m);  // scalars in Weight tensors (after BN folding)
+// Scalars in Weight tensors (after BN folding), not counting stored Winograd transforms.
+uint64_t weight_scalars(const fb::Model& m);
+// Bytes of the stored Winograd transforms (osmi-convert --winograd-weights); their count in *tensors.
+uint64_t winograd_weight_bytes(const fb::Model& m, int* tensors);
 
 }  // namespace osmi::cli

@@ -32,6 +32,11 @@ inline constexpr uint32_t kPackingGemmPanel16 = 1;
 // kernels/conv.h: a Conv weight [Cout,Cin,k,k] as tiles of 12 output channels, each k-major over
 // Cin*k*k (zero rows past Cout); shape stays logical, size is ceil(Cout/12)*12*Cin*k*k floats.
 inline constexpr uint32_t kPackingConvRowTile12 = 2;
+// kernels/conv_winograd.h: the Winograd F(2x2, 3x3) matrices U = G g Gᵀ of a 3x3 Conv weight,
+// written by `osmi-convert --winograd-weights` as an optional third Conv2d weight so a Session
+// maps them instead of converting at create. Logical shape [Cout,Cin,4,4] (one 4x4 U per
+// channel pair); stored as 16 planes of 12-channel tiles, 16*ceil(Cout/12)*12*Cin floats.
+inline constexpr uint32_t kPackingWinogradF2x3 = 3;
 
 struct FileHeader {
   char magic[8];

@@ -36,6 +36,13 @@ void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* pack
 void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* tiles12, float* packed,
                                           ThreadPool* pool = nullptr);
 
+// Whether packed_u holds, bit for bit, what the packers above write for output channel co and
+// input channel ci of the weights (tiles12 = conv2d_packed's layout, else [cout][cin][3][3]):
+// the 16 U entries of that pair, checked where a model file brings U pre-packed (the runtime
+// samples pairs, so a U from another layout or transform is refused without redoing it all).
+bool conv_winograd_u_matches(const Conv2dShape& s, const float* w, bool tiles12, const float* packed_u,
+                             int co, int ci);
+
 // Scratch for conv2d_winograd with a pool of `threads` threads (1 without a pool).
 size_t conv2d_winograd_scratch_floats(const Conv2dShape& s, int threads);
 
