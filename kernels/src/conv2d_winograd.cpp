@@ -216,22 +216,43 @@ void winograd_u(const float* g, size_t ts, size_t tx, float u[16]) {
   }
 }
 
+// U of output channel co, input channel ci, from either weight layout: the plain [Cout,Cin,3,3]
+// tensor or the GEMM packer's 12-row tiles (tiles12[(t·K + ci·9 + 3ky + kx)·12 + i], taps 12
+// floats apart). One place for the index math, shared by the packers and the matcher below.
+void winograd_u_of(const Conv2dShape& s, const float* w, bool tiles12, int co, int ci, float u[16]) {
+  if (tiles12) {
+    const size_t kdim = static_cast<size_t>(s.cin) * 9;
+    winograd_u(w + (static_cast<size_t>(co / kTile) * kdim + static_cast<size_t>(ci) * 9) * kTile + co % kTile,
+               3 * kTile, kTile, u);
+  } else {
+    winograd_u(w + (static_cast<size_t>(co) * s.cin + ci) * 9, 3, 1, u);
+  }
+}
+
+// Packed U: 16 planes of round_up(Cout, 12)·Cin floats; in plane ξ, (co, ci) sits at
+// (co/12·Cin + ci)·12 + co%12. winograd_plane_floats is the plane stride.
+size_t winograd_plane_floats(const Conv2dShape& s) {
+  return static_cast<size_t>(ceil_div(s.cout, kTile)) * s.cin * kTile;
+}
+size_t winograd_packed_offset(const Conv2dShape& s, int co, int ci) {
+  return (static_cast<size_t>(co / kTile) * s.cin + ci) * kTile + co % kTile;
+}
+
 // Both packers walk tile by tile, channel by channel, so each of the 16 U planes is written
 // as one sequential run of 12 floats per (tile, ci): conversion of the paper model's 3x3 convs
 // (0.6 GB in) is memory-bound, not scattered. With a pool the 12-channel tiles are shared out
 // (each tile's output is its own, so the result does not depend on the thread count): session
 // start-up spends most of its time here and in the page faults of the first writes.
-template <class KernelOf>
-void pack_winograd(const Conv2dShape& s, KernelOf kernel_of, float* packed, ThreadPool* pool) {
+void pack_winograd(const Conv2dShape& s, const float* w, bool tiles12, float* packed, ThreadPool* pool) {
   const int tiles = ceil_div(s.cout, kTile);
-  const size_t plane = static_cast<size_t>(tiles) * s.cin * kTile;
   struct Job {
     const Conv2dShape* s;
-    KernelOf* kernel_of;
+    const float* w;
+    bool tiles12;
     float* packed;
     size_t plane;
     int tiles, chunks;
-  } job{&s, &kernel_of, packed, plane, tiles, 1};
+  } job{&s, w, tiles12, packed, winograd_plane_floats(s), tiles, 1};
   auto body = [](void* ctx, int chunk, int) {
     const Job& j = *static_cast<const Job*>(ctx);
     const int cin = j.s->cin, cout = j.s->cout;
@@ -242,10 +263,10 @@ void pack_winograd(const Conv2dShape& s, KernelOf kernel_of, float* packed, Thre
         float u[kTile][16];
         for (int i = 0; i < kTile; ++i) {
           const int co = t * kTile + i;
-          if (co < cout) (*j.kernel_of)(co, ci, u[i]);
+          if (co < cout) winograd_u_of(*j.s, j.w, j.tiles12, co, ci, u[i]);
           else std::fill(u[i], u[i] + 16, 0.0f);
         }
-        float* dst = j.packed + (static_cast<size_t>(t) * cin + ci) * kTile;
+        float* dst = j.packed + winograd_packed_offset(*j.s, t * kTile, ci);
         for (int xi = 0; xi < 16; ++xi)
           for (int i = 0; i < kTile; ++i) dst[xi * j.plane + i] = u[i][xi];
       }
@@ -261,33 +282,21 @@ void pack_winograd(const Conv2dShape& s, KernelOf kernel_of, float* packed, Thre
 }  // namespace
 
 void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* packed, ThreadPool* pool) {
-  pack_winograd(s, [&](int co, int ci, float* u) {
-    winograd_u(w + (static_cast<size_t>(co) * s.cin + ci) * 9, 3, 1, u);
-  }, packed, pool);
+  pack_winograd(s, w, false, packed, pool);
 }
 
 void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* tiles12, float* packed,
                                           ThreadPool* pool) {
-  const size_t kdim = static_cast<size_t>(s.cin) * 9;
-  pack_winograd(s, [&](int co, int ci, float* u) {
-    // tiles12[(t·K + ci·9 + 3ky + kx)·12 + i]: taps 12 floats apart.
-    const float* g = tiles12 + ((static_cast<size_t>(co / kTile) * kdim + ci * 9) * kTile) + co % kTile;
-    winograd_u(g, 3 * kTile, kTile, u);
-  }, packed, pool);
+  pack_winograd(s, tiles12, true, packed, pool);
 }
 
 bool conv_winograd_u_matches(const Conv2dShape& s, const float* w, bool tiles12, const float* packed_u,
                              int co, int ci) {
   if (co < 0 || co >= s.cout || ci < 0 || ci >= s.cin) return false;
   float u[16];
-  if (tiles12) {
-    const size_t kdim = static_cast<size_t>(s.cin) * 9;
-    winograd_u(w + ((static_cast<size_t>(co / kTile) * kdim + ci * 9) * kTile) + co % kTile, 3 * kTile, kTile, u);
-  } else {
-    winograd_u(w + (static_cast<size_t>(co) * s.cin + ci) * 9, 3, 1, u);
-  }
-  const size_t plane = static_cast<size_t>(ceil_div(s.cout, kTile)) * s.cin * kTile;
-  const float* p = packed_u + (static_cast<size_t>(co / kTile) * s.cin + ci) * kTile + co % kTile;
+  winograd_u_of(s, w, tiles12, co, ci, u);
+  const size_t plane = winograd_plane_floats(s);
+  const float* p = packed_u + winograd_packed_offset(s, co, ci);
   for (int xi = 0; xi < 16; ++xi)
     if (std::memcmp(&p[xi * plane], &u[xi], sizeof(float)) != 0) return false;
   return true;

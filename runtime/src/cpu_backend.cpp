@@ -185,8 +185,9 @@ struct Floats {
 
 // kWinograd: conv_winograd.h's U matrices (16/9 of the weight's size): a Conv2d's third weight
 // when the file has them (osmi-convert --winograd-weights, used in place), else converted here
-// from its first.
-enum class Layout { kPlain, kGemm, kConv, kWinograd };
+// from its first. kUnread: a weight the bound kernel does not read (a Conv2d's weight 0 when its
+// stored U is read; its U when the conv runs another kernel), so it is neither converted nor viewed.
+enum class Layout { kPlain, kGemm, kConv, kWinograd, kUnread };
 
 class CpuBackend final : public Backend {
  public:
@@ -237,12 +238,17 @@ class CpuBackend final : public Backend {
   // Weight slot i of op as row-major / GemmPanel16 / ConvRowTile12 (converted once if needed).
   const float* w(const fb::Op& op, int i) const { return view(op.weights()->Get(i), Layout::kPlain); }
   const float* wg(const fb::Op& op, int i) { return view(op.weights()->Get(i), Layout::kGemm); }
-  const float* wc(const fb::Op& op, int i) { return view(op.weights()->Get(i), Layout::kConv); }
-  const float* wwino(const fb::Op& op, int i) { return view(op.weights()->Get(i), Layout::kWinograd); }
   const float* view(int tensor, Layout layout) const;
   // The one decision of which conv kernel runs: convert_weights (weight layout) and bind (kernel,
   // scratch) both ask here, so they cannot disagree.
   bool runs_winograd(const k::Conv2dShape& s) const { return winograd_ && k::conv_winograd_pays(s); }
+  // Which weight a packed Conv2d reads and in what layout: the file's U (slot 2) when it runs as
+  // Winograd and the file stores one, else weight 0, converted. Asked by both as well.
+  struct ConvWeight {
+    int slot;
+    Layout layout;
+  };
+  ConvWeight conv_weight(const fb::Op& op) const;
   // Scratch of `floats` for an optimized step: the file's if large enough, else the
   // session-owned buffer of the op's slot (pointer patched after binding; *extra = the slot).
   float* opt_scratch(const fb::Op& op, size_t floats, int* extra) {
@@ -292,7 +298,8 @@ uint32_t packing_of(Layout l) {
     case Layout::kGemm: return format::kPackingGemmPanel16;
     case Layout::kConv: return format::kPackingConvRowTile12;
     case Layout::kWinograd: return format::kPackingWinogradF2x3;
-    case Layout::kPlain: break;
+    case Layout::kPlain:
+    case Layout::kUnread: break;
   }
   return format::kPackingRowMajor;
 }
@@ -363,6 +370,11 @@ k::Conv2dShape conv_shape(const Model& m, const fb::Op& op) {
           o.kernel(), o.stride()};
 }
 
+CpuBackend::ConvWeight CpuBackend::conv_weight(const fb::Op& op) const {
+  if (!runs_winograd(conv_shape(*model_, op))) return {0, Layout::kConv};
+  return {op.weights()->size() == 3 ? 2 : 0, Layout::kWinograd};
+}
+
 // Which ops run on packed kernels in optimized mode.
 bool runs_packed(const Model& m, const fb::Op& op) {
   switch (op.options_type()) {
@@ -388,13 +400,16 @@ bool runs_packed(const Model& m, const fb::Op& op) {
 Status CpuBackend::convert_weights(const fb::Op& op, bool reference) {
   const int n = op.weights() ? static_cast<int>(op.weights()->size()) : 0;
   std::vector<Layout> layout(static_cast<size_t>(n), Layout::kPlain);
+  const bool conv = op.options_type() == fb::OpOptions::Conv2dOptions;
+  if (conv && n == 3) layout[2] = Layout::kUnread;  // a stored U is read only by the Winograd path
   if (!reference && runs_packed(*model_, op)) {
     switch (op.options_type()) {
-      case fb::OpOptions::Conv2dOptions:
-        if (!runs_winograd(conv_shape(*model_, op))) layout[0] = Layout::kConv;
-        else if (n == 3) layout[2] = Layout::kWinograd;  // the file's U; weight 0 goes unread
-        else layout[0] = Layout::kWinograd;
+      case fb::OpOptions::Conv2dOptions: {
+        const ConvWeight cw = conv_weight(op);
+        if (cw.slot != 0) layout[0] = Layout::kUnread;
+        layout[static_cast<size_t>(cw.slot)] = cw.layout;
         break;
+      }
       case fb::OpOptions::LinearOptions: layout[0] = Layout::kGemm; break;
       case fb::OpOptions::MultiHeadAttentionOptions:
       case fb::OpOptions::TransformerEncoderLayerOptions:
@@ -407,14 +422,9 @@ Status CpuBackend::convert_weights(const fb::Op& op, bool reference) {
       default: break;
     }
   }
-  for (int i = 0; i < n; ++i) {
-    // A Conv2d's weight 0 when its U is read instead, and its U when it runs another kernel
-    // (reference mode, direct convolution): neither is read, so neither is converted.
-    if (op.options_type() == fb::OpOptions::Conv2dOptions && n == 3 &&
-        (i == 0 ? layout[2] == Layout::kWinograd : i == 2 && layout[2] != Layout::kWinograd))
-      continue;
-    OSMI_RETURN_IF_ERROR(convert(op.weights()->Get(i), layout[static_cast<size_t>(i)]));
-  }
+  for (int i = 0; i < n; ++i)
+    if (layout[static_cast<size_t>(i)] != Layout::kUnread)
+      OSMI_RETURN_IF_ERROR(convert(op.weights()->Get(i), layout[static_cast<size_t>(i)]));
   return Status::Ok();
 }
 
@@ -528,11 +538,11 @@ Step CpuBackend::bind(const fb::Op& op) {
     case fb::OpOptions::Conv2dOptions: {
       const auto& o = *op.options_as_Conv2dOptions();
       const k::Conv2dShape s = conv_shape(m, op);
-      const bool wino = runs_winograd(s);
+      const ConvWeight cw = conv_weight(op);
+      const bool wino = cw.layout == Layout::kWinograd;
       float* sc = opt_scratch(op, wino ? k::conv2d_winograd_scratch_floats(s, threads_)
                                        : k::conv2d_scratch_floats(s, threads_), &extra);
-      const int wslot = wino && op.weights()->size() == 3 ? 2 : 0;  // the file's U, if any
-      return Step{PConvStep{s, in(op, 0), wino ? wwino(op, wslot) : wc(op, 0), w(op, 1),
+      return Step{PConvStep{s, in(op, 0), view(op.weights()->Get(cw.slot), cw.layout), w(op, 1),
                             opt_in(op, o.has_residual(), 1), static_cast<k::Act>(o.activation()),
                             o.negative_slope(), out(op), sc, wino},
                   stage, extra};

@@ -21,6 +21,7 @@
 #include "osmi/kernels/dispatch.h"
 #include "osmi/session.h"
 #include "safetensors.h"
+#include "for_each_backend.h"
 #include "test_util.h"
 
 namespace osmi::convert {
@@ -77,33 +78,6 @@ double max_vertex_error(const std::string& model_path, const std::string& golden
   double err = 0;
   for (size_t i = 0; i < n; ++i) err = std::max(err, std::abs(double(y[i]) - want[i]));
   return err;
-}
-
-// Calls f(options, label, vertices-out) for the reference kernels and for the optimized kernels
-// on every ISA this CPU runs at 1, 2 and 3 threads; checks the optimized results are
-// bit-identical across thread counts for each ISA.
-template <class F>
-void for_each_backend(F&& f, std::vector<int> thread_counts = {1, 2, 3}) {
-  SessionOptions ref;
-  ref.reference_kernels = true;
-  std::vector<float> v;
-  f(ref, std::string("reference kernels"), &v);
-  const kernels::Isa best = kernels::active_isa();
-  for (kernels::Isa isa : {kernels::Isa::Scalar, kernels::Isa::Avx2, kernels::Isa::Avx512,
-                           kernels::Isa::Neon}) {
-    if (!kernels::isa_supported(isa)) continue;
-    ASSERT_TRUE(kernels::set_isa(isa));
-    std::vector<float> first;
-    for (int t : thread_counts) {
-      SessionOptions so;
-      so.threads = t;
-      const std::string what = std::string(kernels::isa_name(isa)) + " " + std::to_string(t) + " thread(s)";
-      f(so, what, &v);
-      if (first.empty()) first = v;
-      else EXPECT_EQ(v, first) << what << " differs from " << thread_counts[0] << " thread(s)";
-    }
-  }
-  kernels::set_isa(best);
 }
 
 TEST(ConvertE2E, RandomTinyCheckpointConvertsLoadsAndRuns) {
@@ -167,7 +141,7 @@ TEST(ConvertE2E, CommittedTinyGolden) {
   // Every backend path meets spec §13 against the golden: the reference kernels (packed file
   // unpacked at create) and the optimized kernels on every ISA at 1, 2 and 3 threads, which
   // must agree bit for bit across thread counts (the kernels' guarantee).
-  for_each_backend([&](const SessionOptions& so, const std::string& what, std::vector<float>* v) {
+  testing::for_each_backend([&](const SessionOptions& so, const std::string& what, std::vector<float>* v) {
     const double e = max_vertex_error(out, dir + "/golden.safetensors", v, so);
     std::printf("[e2e] tiny golden, %s: %.3g\n", what.c_str(), e);
     EXPECT_LE(e, 1e-4) << what;
@@ -245,7 +219,7 @@ void live_round_trip(const std::string& config, const std::string& tag,
   EXPECT_LE(err64, 1e-4);
   EXPECT_LE(err32, 1e-4 + golden_err);
   if (!every_backend) return;
-  for_each_backend(
+  testing::for_each_backend(
       [&](const SessionOptions& so, const std::string& what, std::vector<float>* v) {
         max_vertex_error(out, golden, v, so);
         double e64 = 0;

@@ -19,6 +19,7 @@
 #include "osmi/osmi_model_generated.h"
 #include "osmi/session.h"
 #include "safetensors.h"
+#include "for_each_backend.h"
 #include "test_util.h"
 #include "weight_packing.h"
 #include "../common/random_floats.h"
@@ -163,32 +164,27 @@ TEST(WinogradWeights, SessionsOverBothFilesAgreeBitForBit) {
   EXPECT_GT(wino.sum.weights_bytes, plain.sum.weights_bytes);
   EXPECT_EQ(wino.sum.arena_bytes, plain.sum.arena_bytes);  // weights only: the plan is the same
 
-  SessionOptions ref;
-  ref.reference_kernels = true;
   size_t conv_plain = 0, conv_wino = 0;
-  EXPECT_EQ(run(*wino.model, ref, &conv_wino), run(*plain.model, ref, &conv_plain)) << "reference";
-  const kernels::Isa best = kernels::active_isa();
-  for (kernels::Isa isa : {kernels::Isa::Scalar, kernels::Isa::Avx2, kernels::Isa::Avx512, kernels::Isa::Neon}) {
-    if (!kernels::isa_supported(isa)) continue;
-    ASSERT_TRUE(kernels::set_isa(isa));
-    for (int threads : {1, 2}) {
-      const std::string what = std::string(kernels::isa_name(isa)) + ", " + std::to_string(threads) + " thread(s)";
-      SessionOptions so;
-      so.threads = threads;
-      const std::vector<float> a = run(*plain.model, so, &conv_plain);
-      const std::vector<float> b = run(*wino.model, so, &conv_wino);
-      ASSERT_EQ(a.size(), 20u) << what;
-      EXPECT_EQ(a, b) << what << ": Winograd from the stored U";
-      // The plain file converts U at create; the other maps it and converts nothing (its
-      // other packed weights are already in the file's layouts).
-      EXPECT_GT(conv_plain, 0u) << what;
-      EXPECT_EQ(conv_wino, 0u) << what;
-      so.winograd_convs = false;  // direct convolution: the stored U goes unread
-      EXPECT_EQ(run(*wino.model, so, &conv_wino), run(*plain.model, so, &conv_plain)) << what << ", direct";
-      EXPECT_EQ(conv_wino, 0u) << what;
-    }
-  }
-  kernels::set_isa(best);
+  testing::for_each_backend(
+      [&](const SessionOptions& opts, const std::string& what, std::vector<float>* v) {
+        SessionOptions so = opts;
+        *v = run(*plain.model, so, &conv_plain);
+        ASSERT_EQ(v->size(), 20u) << what;
+        EXPECT_EQ(run(*wino.model, so, &conv_wino), *v) << what << ": the stored U";
+        if (so.reference_kernels) {
+          // The reference kernels read no U: both files convert the same (packed) weights.
+          EXPECT_EQ(conv_wino, conv_plain) << what;
+          return;
+        }
+        // The plain file converts U at create; the other maps it and converts nothing (its
+        // other packed weights are already in the file's layouts).
+        EXPECT_GT(conv_plain, 0u) << what;
+        EXPECT_EQ(conv_wino, 0u) << what;
+        so.winograd_convs = false;  // direct convolution: the stored U goes unread
+        EXPECT_EQ(run(*wino.model, so, &conv_wino), run(*plain.model, so, &conv_plain)) << what << ", direct";
+        EXPECT_EQ(conv_wino, 0u) << what;
+      },
+      {1, 2});
 }
 
 // A U that is not this runtime's transform of the op's weight is refused at load, naming the

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "../common/isa_param.h"
 #include "osmi/kernels/conv_winograd.h"
 #include "osmi/kernels/dispatch.h"
 #include "osmi/kernels/reference.h"
@@ -173,16 +174,14 @@ TEST(ModuleParity, Conv2dBatchNormLeakyReluWithBnFoldedHere) {
       std::vector<float> u(k::conv_winograd_weight_floats(s));
       k::pack_conv_weight_winograd(s, w.data(), u.data());
       std::vector<float> scratch(k::conv2d_winograd_scratch_floats(s, 1));
-      const k::Isa saved = k::active_isa();
-      for (k::Isa isa : {k::Isa::Scalar, k::Isa::Avx2, k::Isa::Avx512, k::Isa::Neon}) {
-        if (!k::set_isa(isa)) continue;
+      for (k::Isa isa : osmi::test::supported_isas()) {
+        osmi::test::IsaGuard guard(isa);
         SCOPED_TRACE(std::string("winograd ") + k::isa_name(isa));
         std::vector<float> yw(ref.size(), -1.0f);
         k::conv2d_winograd(s, x.data(), u.data(), bias.data(), nullptr, k::Act::LeakyReLU,
                            float(g.d("slope")), yw.data(), scratch.data(), nullptr);
         expect_close(g, yw, ref);
       }
-      k::set_isa(saved);
     }
   }
 }

@@ -23,6 +23,7 @@
 #include <thread>
 #include <vector>
 
+#include "../common/isa_param.h"
 #include "graph_builder.h"
 #include "osmi/kernels/dispatch.h"
 #include "osmi/session.h"
@@ -134,13 +135,6 @@ void expect_close(const Outputs& got, const Outputs& want, const std::string& wh
   }
 }
 
-std::vector<k::Isa> isas() {
-  std::vector<k::Isa> v;
-  for (k::Isa i : {k::Isa::Scalar, k::Isa::Avx2, k::Isa::Avx512, k::Isa::Neon})
-    if (k::isa_supported(i)) v.push_back(i);
-  return v;
-}
-
 SessionOptions opts(bool reference, int threads, bool winograd = true) {
   SessionOptions o;
   o.reference_kernels = reference;
@@ -169,9 +163,8 @@ void compare_all(GraphBuilder (*make)(uint32_t), const char* tag) {
   const Outputs ref_packed = run_once(*packed.model, packed_g, opts(true, 1), &s);
   EXPECT_EQ(ref_packed, ref) << tag;
   EXPECT_GT(s->converted_weight_bytes(), 0u);
-  const k::Isa best = k::active_isa();
-  for (k::Isa isa : isas()) {
-    ASSERT_TRUE(k::set_isa(isa));
+  for (k::Isa isa : test::supported_isas()) {
+    test::IsaGuard guard(isa);
     for (const LoadedImage* li : {&plain, &packed})
     for (const bool wino : {true, false}) {
       const bool is_packed = li == &packed;
@@ -198,7 +191,6 @@ void compare_all(GraphBuilder (*make)(uint32_t), const char* tag) {
       }
     }
   }
-  k::set_isa(best);
 }
 
 TEST(OptimizedBackend, AllOpsMatchReferenceEveryIsaAndThreadCount) { compare_all(all_ops, "all_ops"); }
