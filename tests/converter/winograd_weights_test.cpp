@@ -163,6 +163,20 @@ TEST(WinogradWeights, SessionsOverBothFilesAgreeBitForBit) {
   EXPECT_EQ(fs::file_size(dir + "/wino.osmi"), wino.sum.file_bytes);
   EXPECT_GT(wino.sum.weights_bytes, plain.sum.weights_bytes);
   EXPECT_EQ(wino.sum.arena_bytes, plain.sum.arena_bytes);  // weights only: the plan is the same
+  // Every stored transform comes after every other weight in the data section, so a backend
+  // that reads weight 0 (CUDA) uploads a prefix without them.
+  {
+    const fb::Model& gm = wino.model->graph();
+    uint64_t others_end = 0, first_u = UINT64_MAX;
+    for (const fb::Tensor* t : *gm.tensors()) {
+      if (t->kind() != fb::TensorKind::Weight) continue;
+      if (t->packing() == format::kPackingWinogradF2x3) first_u = std::min<uint64_t>(first_u, t->offset());
+      else others_end = std::max<uint64_t>(others_end, t->offset() + t->size());
+    }
+    EXPECT_LT(first_u, UINT64_MAX);
+    EXPECT_LE(others_end, first_u);
+    EXPECT_EQ(format::align_up(plain.model->data_size(), 64), format::align_up(others_end, 64));
+  }
 
   size_t conv_plain = 0, conv_wino = 0;
   testing::for_each_backend(

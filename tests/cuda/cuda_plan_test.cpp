@@ -98,16 +98,23 @@ double plan_vs_cpu(const std::vector<uint8_t>& image, cuda::Plan* plan_out = nul
     std::memcpy(a + t.offset(), v.data(), t.size());
   }
   EXPECT_TRUE(s->run().ok());
-  cuda::Bases bases{reinterpret_cast<uintptr_t>(a), reinterpret_cast<uintptr_t>(m.data_section()), 0};
+  // As the backend does: bind against null bases to learn the scratch and the weight prefix,
+  // then "upload" exactly that prefix (a buffer of that size, so an ASan build catches a step
+  // reading past it) and bind again.
   cuda::Plan plan;
-  Status ps = cuda::build_plan(m, bases, &plan);
+  Status ps = cuda::build_plan(m, {}, &plan);
   EXPECT_TRUE(ps.ok()) << ps.message();
-  std::vector<double> scratch((plan.scratch_bytes + 7) / 8 + 1, NAN);
-  bases.scratch = reinterpret_cast<uintptr_t>(scratch.data());
-  const size_t need = plan.scratch_bytes;
+  const size_t need = plan.scratch_bytes, weight_bytes = plan.weight_bytes;
+  EXPECT_LE(weight_bytes, m.data_size());
+  std::vector<double> scratch((need + 7) / 8 + 1, NAN);
+  std::vector<double> device_weights((weight_bytes + 7) / 8);
+  std::memcpy(device_weights.data(), m.data_section(), std::min<size_t>(weight_bytes, m.data_size()));
+  cuda::Bases bases{reinterpret_cast<uintptr_t>(a), reinterpret_cast<uintptr_t>(device_weights.data()),
+                    reinterpret_cast<uintptr_t>(scratch.data())};
   ps = cuda::build_plan(m, bases, &plan);
   EXPECT_TRUE(ps.ok()) << ps.message();
   EXPECT_EQ(plan.scratch_bytes, need);  // the second binding plans the same scratch
+  EXPECT_EQ(plan.weight_bytes, weight_bytes);  // and reads the same weights
   test::run_plan_on_host(plan);
   double worst = 0;
   for (int32_t idx : *m.graph().outputs()) {
@@ -144,6 +151,28 @@ TEST(CudaPlan, HostRunOfThePlanMatchesTheCpuBackendPacked) {
 
 TEST(CudaPlan, HostRunOfThePlanMatchesTheCpuBackendNarrowWidth) {
   EXPECT_LE(plan_vs_cpu(cuda_all_ops(5, 24).finish()), 1e-4);
+}
+
+// A stored Winograd transform (osmi-convert --winograd-weights, for the CPU) is a Conv2d's
+// weight 2, laid out after every other weight: the plan does not read it, so its bytes are not
+// in the uploaded prefix, and the plan computes what it computes without it.
+TEST(CudaPlan, StoredWinogradWeightsAreNotUploaded) {
+  for (const bool packed : {false, true}) {
+    GraphBuilder g = cuda_all_ops(6);
+    if (packed) g.pack_weights();
+    const int u = g.add_winograd_u("conv1");
+    const std::vector<uint8_t> image = g.finish();
+    LoadedImage li = load_image(image);
+    ASSERT_TRUE(li.status.ok()) << li.status.message();
+    cuda::Plan plan;
+    ASSERT_TRUE(cuda::build_plan(*li.model, {}, &plan).ok());
+    const fb::Tensor& ut = *li.model->graph().tensors()->Get(u);
+    // U is last: the plan reads up to the weight before it, whose end is padded to U's 64 bytes.
+    EXPECT_LE(plan.weight_bytes, ut.offset()) << "packed " << packed;
+    EXPECT_EQ(format::align_up(plan.weight_bytes, 64), ut.offset()) << "packed " << packed;
+    EXPECT_EQ(li.model->data_size(), ut.offset() + ut.size()) << "packed " << packed;
+    EXPECT_LE(plan_vs_cpu(image), 1e-4) << "packed " << packed;
+  }
 }
 
 TEST(CudaPlan, AttentionExpandsToProjectionsFusedCoreAndOutProjection) {

@@ -251,70 +251,44 @@ TEST(Loader, MisShapedWeight) {
                      "[8,5], expected [8,6]");
 }
 
-// Gives conv `name` a third weight: the Winograd U of its weight 0 (row-major as the builder
-// makes it, or tiled after pack_weights) in the kernels' layout, as osmi-convert
-// --winograd-weights writes it.
-int add_winograd_u(GraphBuilder& g, const std::string& name) {
-  OpSpec* op = nullptr;
-  for (OpSpec& o : g.ops)
-    if (o.name == name) op = &o;
-  if (!op) {
-    ADD_FAILURE() << "no op " << name;
-    return -1;
-  }
-  const auto& ws = g.shape(op->weights[0]);
-  const auto& xs = g.shape(op->inputs[0]);
-  const kernels::Conv2dShape cs{int(xs[0]), int(xs[1]), int(xs[2]), int(ws[0]), 3, 1};
-  std::vector<float> u(kernels::conv_winograd_weight_floats(cs));
-  if (g.tensors[op->weights[0]].packing == format::kPackingConvRowTile12)
-    kernels::pack_conv_weight_winograd_from_tiles(cs, g.values(op->weights[0]), u.data());
-  else
-    kernels::pack_conv_weight_winograd(cs, g.values(op->weights[0]), u.data());
-  const int t = g.weight_values(name + ".u", {ws[0], ws[1], 4, 4}, std::move(u));
-  g.tensors[t].packing = format::kPackingWinogradF2x3;
-  g.tensors[t].size_override = static_cast<int64_t>(g.tensors[t].values.size() * 4);
-  op->weights.push_back(t);  // g.ops is not resized by adding a tensor: op stays valid
-  return t;
-}
-
 TEST(Loader, StoredWinogradWeights) {
   GraphBuilder g = chain_builder();
-  add_winograd_u(g, "conv1");  // 3x3 stride 1: accepted, on either weight-0 layout
+  g.add_winograd_u("conv1");  // 3x3 stride 1: accepted, on either weight-0 layout
   LoadedImage li = load_image(g.finish());
   EXPECT_TRUE(li.status.ok()) << li.status.message();
   g = chain_builder();
   g.pack_weights();
-  add_winograd_u(g, "conv1");
+  g.add_winograd_u("conv1");
   li = load_image(g.finish());
   EXPECT_TRUE(li.status.ok()) << li.status.message();
 
   g = chain_builder();
-  add_winograd_u(g, "conv2");  // stride 2
+  g.add_winograd_u("conv2");  // stride 2
   expect_rejected(g, "op 1 'conv2' (Conv2d): has a Winograd weight (weight 2 'conv2.u') but is a 3x3 "
                      "stride-2 conv; Winograd F(2x2, 3x3) needs 3x3 stride 1");
   g = chain_builder();
-  g.tensors[add_winograd_u(g, "conv1")].packing = format::kPackingRowMajor;
+  g.tensors[g.add_winograd_u("conv1")].packing = format::kPackingRowMajor;
   g.tensors[tensor(g, "conv1.u")].size_override = -1;
   expect_rejected(g, "op 0 'conv1' (Conv2d): weight 2 'conv1.u' has packing 0 (RowMajor); a Conv2d's "
                      "third weight must be WinogradF2x3");
   g = chain_builder();
-  g.tensors[add_winograd_u(g, "conv1")].shape = {4, 3, 3, 3};
+  g.tensors[g.add_winograd_u("conv1")].shape = {4, 3, 3, 3};
   expect_rejected(g, "tensor 'conv1.u' has packing 3 (WinogradF2x3), which needs a shape of rank 4 "
                      "ending 4x4 and a packed size below 2^62 bytes; its shape is [4,3,3,3]");
   g = chain_builder();
-  g.tensors[add_winograd_u(g, "conv1")].shape = {4, 1, 4, 4};
+  g.tensors[g.add_winograd_u("conv1")].shape = {4, 1, 4, 4};
   g.tensors[tensor(g, "conv1.u")].values.resize(16 * 12 * 1);
   g.tensors[tensor(g, "conv1.u")].size_override = 16 * 12 * 4;
   expect_rejected(g, "op 0 'conv1' (Conv2d): weight 2 'conv1.u' has shape [4,1,4,4], expected [4,3,4,4]");
   // Packing WinogradF2x3 anywhere but a Conv2d's third weight.
   g = chain_builder();
-  add_winograd_u(g, "conv1");
+  g.add_winograd_u("conv1");
   std::swap(g.ops[0].weights[1], g.ops[0].weights[2]);  // U in the bias's slot
   expect_rejected(g, "op 0 'conv1' (Conv2d): weight 1 'conv1.u' has packing 3 (WinogradF2x3), but this "
                      "op reads it as RowMajor");
   // Data: a U that is another transform than this runtime's (loads with the checksum resealed).
   g = chain_builder();
-  g.tensors[add_winograd_u(g, "conv1")].values[0] += 0.5f;  // co 0, ci 0, ξ 0: a sampled pair
+  g.tensors[g.add_winograd_u("conv1")].values[0] += 0.5f;  // co 0, ci 0, ξ 0: a sampled pair
   expect_rejected(g, "op 0 'conv1' (Conv2d): weight 2 'conv1.u' is not the Winograd transform of "
                      "weight 0 'conv1.weight' (output channel 0, input channel 0 differ): convert the "
                      "model again");

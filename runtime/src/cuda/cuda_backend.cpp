@@ -136,20 +136,27 @@ Status CudaBackend::prepare(const Model& model, unsigned char* arena, const Back
   host_arena_ = arena;
   tf32_ = options.cuda_tf32;
   OSMI_CUDA_TRY(cudaStreamCreateWithFlags(&stream_, cudaStreamNonBlocking), "cudaStreamCreate");
-  // Weights: the data section exactly as stored in the file, uploaded once.
-  OSMI_CUDA_TRY(cudaMalloc(&d_weights_, std::max<size_t>(model.data_size(), 1)), "cudaMalloc (weights)");
-  OSMI_CUDA_TRY(cudaMemcpy(d_weights_, model.data_section(), model.data_size(), cudaMemcpyHostToDevice),
+  // Bind once against null bases (offsets only, nothing is dereferenced) to learn the scratch
+  // and the data-section prefix the steps read, then allocate and bind for real.
+  OSMI_RETURN_IF_ERROR(build_plan(model, Bases{}, &plan_));
+  const size_t scratch_bytes = plan_.scratch_bytes, weight_bytes = plan_.weight_bytes;
+  if (weight_bytes > model.data_size())
+    return Status(StatusCode::kInternal, "CUDA plan reads weights past the data section");
+  // Weights: that prefix of the data section, exactly as stored in the file, uploaded once.
+  OSMI_CUDA_TRY(cudaMalloc(&d_weights_, std::max<size_t>(weight_bytes, 1)), "cudaMalloc (weights)");
+  OSMI_CUDA_TRY(cudaMemcpy(d_weights_, model.data_section(), weight_bytes, cudaMemcpyHostToDevice),
                 "weight upload");
   OSMI_CUDA_TRY(cudaMalloc(&d_arena_, model.arena_bytes()), "cudaMalloc (arena)");
   OSMI_CUDA_TRY(cudaMemset(d_arena_, 0, model.arena_bytes()), "cudaMemset (arena)");
   Bases bases{reinterpret_cast<uintptr_t>(d_arena_), reinterpret_cast<uintptr_t>(d_weights_), 0};
-  OSMI_RETURN_IF_ERROR(build_plan(model, bases, &plan_));
-  if (plan_.scratch_bytes) {
-    OSMI_CUDA_TRY(cudaMalloc(&d_scratch_, plan_.scratch_bytes), "cudaMalloc (scratch)");
-    OSMI_CUDA_TRY(cudaMemset(d_scratch_, 0, plan_.scratch_bytes), "cudaMemset (scratch)");
+  if (scratch_bytes) {
+    OSMI_CUDA_TRY(cudaMalloc(&d_scratch_, scratch_bytes), "cudaMalloc (scratch)");
+    OSMI_CUDA_TRY(cudaMemset(d_scratch_, 0, scratch_bytes), "cudaMemset (scratch)");
     bases.scratch = reinterpret_cast<uintptr_t>(d_scratch_);
-    OSMI_RETURN_IF_ERROR(build_plan(model, bases, &plan_));
   }
+  OSMI_RETURN_IF_ERROR(build_plan(model, bases, &plan_));
+  if (plan_.scratch_bytes != scratch_bytes || plan_.weight_bytes != weight_bytes)
+    return Status(StatusCode::kInternal, "CUDA plan changed between bindings");
   // Pinned I/O: page-lock the host arena's input and output pages (the graph's copies must
   // read pinned memory). A page that another session already registered is pinned already.
   std::vector<IoCopy> io = plan_.inputs;

@@ -35,8 +35,11 @@ class Binder {
     const int n = dim(tensor, rank(tensor) - 1);
     return static_cast<int>(detail::element_count(m_, tensor) / static_cast<size_t>(n));
   }
+  // Every weight the steps read is bound here, so the plan's weight_bytes covers them all.
   const float* weight(int tensor) const {
-    return reinterpret_cast<const float*>(b_.weights + t(tensor).offset());
+    const fb::Tensor& w = t(tensor);
+    p_->weight_bytes = std::max(p_->weight_bytes, static_cast<size_t>(w.offset() + w.size()));
+    return reinterpret_cast<const float*>(b_.weights + w.offset());
   }
   float* arena(int tensor) const { return reinterpret_cast<float*>(b_.arena + t(tensor).offset()); }
   const float* input(int tensor) const {

@@ -78,6 +78,11 @@ struct IoCopy { size_t offset, bytes; };  // an arena tensor copied host <-> dev
 struct Plan {
   std::vector<Step> steps;
   size_t scratch_bytes = 0;  // device scratch the steps use beyond the arena
+  // End of the last weight any step reads, from the start of the data section: the prefix
+  // [0, weight_bytes) is all the backend uploads. The Winograd transforms of
+  // osmi-convert --winograd-weights (a Conv2d's weight 2, for the CPU) are not read here, and
+  // the converter lays them out after every other weight, so they stay off the device.
+  size_t weight_bytes = 0;
   std::vector<IoCopy> inputs, outputs;
 };
 
