@@ -210,6 +210,7 @@ class CpuBackend final : public Backend {
       if (kv.second.use_count() > 1) b += kv.second->bytes();
     return b;
   }
+  std::vector<std::pair<size_t, size_t>> mapped_weight_ranges(const Model& model) const override;
   std::vector<std::pair<void*, size_t>> scratch_regions() const override {
     std::vector<std::pair<void*, size_t>> r;
     for (const Floats& e : extra_)
@@ -231,7 +232,16 @@ class CpuBackend final : public Backend {
  private:
   Step bind(const fb::Op& op);
   Step bind_reference(const fb::Op& op) const;
-  const float* in(const fb::Op& op, int i) const { return input_data(*model_, arena_, op.inputs()->Get(i)); }
+  const float* in(const fb::Op& op, int i) const {
+    const int t = op.inputs()->Get(i);
+    if (model_->graph().tensors()->Get(t)->kind() == fb::TensorKind::Weight) mark_mapped_read(t);
+    return input_data(*model_, arena_, t);
+  }
+  // Weights the bound steps read from the mapped file (view in place, or a Weight op input).
+  void mark_mapped_read(int tensor) const {
+    if (static_cast<size_t>(tensor) >= mapped_read_.size()) mapped_read_.resize(static_cast<size_t>(tensor) + 1, 0);
+    mapped_read_[static_cast<size_t>(tensor)] = 1;
+  }
   const float* opt_in(const fb::Op& op, bool present, int i) const { return present ? in(op, i) : nullptr; }
   float* out(const fb::Op& op) const { return arena_data(*model_, arena_, op.outputs()->Get(0)); }
   float* scratch(const fb::Op& op) const { return arena_data(*model_, arena_, op.scratch()); }
@@ -289,6 +299,7 @@ class CpuBackend final : public Backend {
   std::vector<Step> steps_;
   std::map<std::pair<int, Layout>, std::shared_ptr<detail::WeightBuffer>> converted_;
   std::vector<detail::WeightBuffer*> locked_;  // lock_converted_weights, in converted_'s order
+  mutable std::vector<char> mapped_read_;  // per tensor: a bound step reads it in the file (bind)
   size_t extra_need_[3] = {0, 0, 0};
   Floats extra_[3];
 };
@@ -306,7 +317,10 @@ uint32_t packing_of(Layout l) {
 
 const float* CpuBackend::view(int tensor, Layout layout) const {
   const fb::Tensor& t = *model_->graph().tensors()->Get(tensor);
-  if (t.packing() == packing_of(layout)) return weight_data(*model_, tensor);
+  if (t.packing() == packing_of(layout)) {
+    mark_mapped_read(tensor);
+    return weight_data(*model_, tensor);
+  }
   auto it = converted_.find({tensor, layout});
   return it == converted_.end() ? nullptr : it->second->data();  // convert_weights ran first
 }
@@ -624,6 +638,15 @@ Step CpuBackend::bind(const fb::Op& op) {
   return bind_reference(op);
 }
 
+std::vector<std::pair<size_t, size_t>> CpuBackend::mapped_weight_ranges(const Model& model) const {
+  std::vector<std::pair<size_t, size_t>> r;
+  const auto* tensors = model.graph().tensors();
+  for (size_t i = 0; i < mapped_read_.size() && i < tensors->size(); ++i)
+    if (mapped_read_[i] && tensors->Get(static_cast<uint32_t>(i))->size() > 0)
+      r.emplace_back(tensors->Get(static_cast<uint32_t>(i))->offset(), tensors->Get(static_cast<uint32_t>(i))->size());
+  return detail::merge_ranges(std::move(r), format::kDataAlignment);
+}
+
 Status CpuBackend::prepare(const Model& model, unsigned char* arena, const BackendOptions& options) {
   model_ = &model;
   arena_ = arena;
@@ -639,6 +662,7 @@ Status CpuBackend::prepare(const Model& model, unsigned char* arena, const Backe
   // ~2.6x); splitting the pool between the branches is not done.
   if (pool_ && pool_->threads() == 2 && options.concurrent_branches)
     branches_ = find_concurrent_branches(model);
+  mapped_read_.assign(model.graph().tensors()->size(), 0);
   OSMI_RETURN_IF_ERROR(bind_all(options));
   for (int e = 0; e < 3; ++e) {
     if (!extra_need_[e]) continue;

@@ -72,6 +72,7 @@ struct Session::Impl {
   std::unique_ptr<detail::Backend> backend;
   WarmupStats warmup;
   std::string device_note;  // make_backend's line on which device runs the ops
+  std::vector<std::pair<size_t, size_t>> weight_ranges;  // mapped weights the runs read
 
   ~Impl() {
     // Unlock what this session locked and will free (weights stay locked: see session.h).
@@ -184,16 +185,24 @@ Status Session::create(const Model& model, const SessionOptions& options,
   bo.winograd_convs = options.winograd_convs;
   OSMI_RETURN_IF_ERROR(impl.backend->prepare(model, impl.arena, bo));
 
+  // Only the mapped weights the runs read are touched and locked: not those converted at create
+  // (their copies are locked below), not a stored Winograd transform the direct convolution
+  // does not read, nor weight 0 of a conv that reads its stored transform, nothing on a device.
+  impl.weight_ranges = impl.backend->mapped_weight_ranges(model);
   if (options.prefault) {
-    // One read per page of the mapped weights (the backend's own buffers were written).
+    // One read per page of those weights (the backend's own buffers were written).
     const unsigned char* w = model.data_section();
     unsigned sum = 0;
-    for (size_t i = 0; i < model.data_size(); i += 4096) sum += w[i];
+    for (const auto& [off, bytes] : impl.weight_ranges) {
+      for (size_t i = 0; i < bytes; i += 4096) sum += w[off + i];
+      sum += w[off + bytes - 1];
+    }
     volatile unsigned sink = sum;
     (void)sink;
   }
   if (options.lock_memory) {
-    OSMI_RETURN_IF_ERROR(detail::lock_region(model.data_section(), model.data_size(), "weights"));
+    for (const auto& [off, bytes] : impl.weight_ranges)
+      OSMI_RETURN_IF_ERROR(detail::lock_region(model.data_section() + off, bytes, "weights"));
     OSMI_RETURN_IF_ERROR(detail::lock_region(impl.arena, impl.arena_size, "arena"));
     impl.locked_arena = true;
     for (const auto& r : impl.backend->scratch_regions()) {
@@ -293,6 +302,11 @@ Status Session::run(const RunOptions& options, RunStats* stats) {
 size_t Session::arena_bytes() const { return impl_->arena_size; }
 size_t Session::extra_scratch_bytes() const { return impl_->backend->extra_scratch_bytes(); }
 size_t Session::converted_weight_bytes() const { return impl_->backend->converted_weight_bytes(); }
+size_t Session::mapped_weight_bytes_read() const {
+  size_t b = 0;
+  for (const auto& r : impl_->weight_ranges) b += r.second;
+  return b;
+}
 size_t Session::shared_converted_weight_bytes() const {
   return impl_->backend->shared_converted_weight_bytes();
 }

@@ -47,6 +47,10 @@ Status run_once(const Model& m, Device device, CudaPrecision precision, Outputs*
   o.cuda_precision = precision;
   std::unique_ptr<Session> s;
   RETURN_IF_FAILED(Session::create(m, o, &s));
+  // The device has its copy of the weights: lock_memory / prefault touch none of the host's.
+  if (s->device() == Device::kCuda && s->mapped_weight_bytes_read() != 0)
+    return Status(StatusCode::kInternal, "a CUDA session reads " + std::to_string(s->mapped_weight_bytes_read()) +
+                                             " B of the host's mapped weights");
   uint32_t seed = 11;
   for (int32_t idx : *m.graph().inputs()) {
     const fb::Tensor& t = *m.graph().tensors()->Get(idx);

@@ -474,3 +474,66 @@ TEST(SharedConvertedWeights, LockMemoryCountsSharedLocks) {
 
 }  // namespace
 }  // namespace osmi::test
+
+namespace osmi::test {
+namespace {
+
+// Two weights' bytes as the Session merges them: one range when b starts within the 64-byte
+// alignment padding after a.
+size_t span(const fb::Tensor& a, const fb::Tensor& b) {
+  if (b.offset() <= a.offset() + a.size() + 64) return b.offset() + b.size() - a.offset();
+  return a.size() + b.size();
+}
+
+// lock_memory and prefault cover the mapped weights the runs read and no others: not a weight
+// converted at create (row-major conv weight for the packed kernels, packed weight for the
+// reference ones), not a stored Winograd U the direct convolution does not use, not weight 0 of
+// a conv that reads its stored U.
+TEST(OptimizedBackend, LocksAndPrefaultsOnlyTheMappedWeightsItsRunsRead) {
+  for (const bool packed : {false, true}) {
+    GraphBuilder g = wide_conv(17);
+    if (packed) g.pack_weights();
+    const int u = g.add_winograd_u("conv");
+    LoadedImage li = load_image(g.finish());
+    ASSERT_TRUE(li.status.ok()) << li.status.message();
+    const auto* ts = li.model->graph().tensors();
+    const fb::Op& op = *li.model->graph().ops()->Get(0);
+    const fb::Tensor& w0 = *ts->Get(op.weights()->Get(0));
+    const fb::Tensor& bias = *ts->Get(op.weights()->Get(1));
+    const fb::Tensor& ut = *ts->Get(u);
+    ASSERT_LT(w0.offset(), bias.offset());
+    ASSERT_LT(bias.offset(), ut.offset());
+    const std::string what = packed ? "packed file" : "row-major file";
+    std::unique_ptr<Session> s;
+    SessionOptions o = opts(true, 1);
+    o.prefault = true;
+    ASSERT_TRUE(Session::create(*li.model, o, &s).ok());
+    EXPECT_EQ(s->mapped_weight_bytes_read(), packed ? bias.size() : span(w0, bias)) << what << ", reference";
+    o = opts(false, 2);
+    o.prefault = true;
+    ASSERT_TRUE(Session::create(*li.model, o, &s).ok());
+    EXPECT_EQ(s->mapped_weight_bytes_read(), span(bias, ut)) << what << ", Winograd";
+    o.winograd_convs = false;
+    ASSERT_TRUE(Session::create(*li.model, o, &s).ok());
+    EXPECT_EQ(s->mapped_weight_bytes_read(), packed ? span(w0, bias) : bias.size()) << what << ", direct";
+    EXPECT_LE(s->mapped_weight_bytes_read(), li.model->data_size() - ut.size()) << what;
+
+    // And lock_memory locks no more: the arena, the session's scratch, the converted weight 0
+    // and the bias, each rounded out to whole pages (at most 2 more each), not the U and the
+    // row-major weight 0 in the file (440 KiB). AddressSanitizer makes mlock a no-op.
+    if (packed) continue;
+    const long long before = locked_bytes();
+    if (before < 0) GTEST_SKIP() << "no VmLck in /proc/self/status";
+    o.lock_memory = true;
+    std::unique_ptr<Session> locked;
+    const Status st = Session::create(*li.model, o, &locked);
+    if (!st.ok()) GTEST_SKIP() << "cannot lock memory here: " << st.message();
+    const size_t page = 4096, bound = locked->arena_bytes() + locked->extra_scratch_bytes() +
+                                      locked->converted_weight_bytes() + locked->mapped_weight_bytes_read() +
+                                      8 * 2 * page;
+    EXPECT_LE(locked_bytes() - before, static_cast<long long>(bound)) << what;
+  }
+}
+
+}  // namespace
+}  // namespace osmi::test

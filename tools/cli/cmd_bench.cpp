@@ -196,6 +196,7 @@ int cmd_bench(const std::vector<std::string>& argv) {
       {"session_extra_scratch_bytes", session->extra_scratch_bytes()},
       {"session_converted_weight_bytes", session->converted_weight_bytes()},
       {"weights_bytes", model->data_size()},
+      {"weights_read_bytes", session->mapped_weight_bytes_read()},
       {"peak_rss_bytes", u2.max_rss_kb * 1024},
       {"rss_growth_init_bytes", (u1.max_rss_kb - u0.max_rss_kb) * 1024},
       {"steady_minor_faults", u2.minor_faults - u1.minor_faults},
@@ -222,10 +223,10 @@ int cmd_bench(const std::vector<std::string>& argv) {
   std::printf("stage p50 (ms):");
   for (auto it = stage_p50.begin(); it != stage_p50.end(); ++it) std::printf(" %s %.3f", it.key().c_str(), it.value().get<double>());
   // On CUDA the arena is mirrored on the device and the extra scratch is device memory.
-  std::printf("\nmemory: arena %zu B (+%zu B %s scratch, +%zu B converted weights), weights %zu B, peak RSS %ld KiB, steady-state minor faults %ld\n",
+  std::printf("\nmemory: arena %zu B (+%zu B %s scratch, +%zu B converted weights), weights %zu B (%zu B read by runs), peak RSS %ld KiB, steady-state minor faults %ld\n",
               session->arena_bytes(), session->extra_scratch_bytes(), on_cuda ? "device" : "per-thread",
-              session->converted_weight_bytes(),
-              model->data_size(), u2.max_rss_kb, u2.minor_faults - u1.minor_faults);
+              session->converted_weight_bytes(), model->data_size(), session->mapped_weight_bytes_read(),
+              u2.max_rss_kb, u2.minor_faults - u1.minor_faults);
   return 0;
 }
 

@@ -53,13 +53,14 @@ struct SessionOptions {
   // mode is restored after); workers always flush. Off: results on the caller's chunks may
   // differ from the workers' where denormals occur.
   bool flush_denormals = true;
-  // mlock the weights, the arena and every session-owned buffer at create; failure is an error
-  // naming RLIMIT_MEMLOCK. Weights stay locked for the process's life (locks do not nest and a
-  // Model may be shared by several Sessions). Converted weights shared with other Sessions stay
-  // locked until the last Session that locked them is destroyed (the locks are counted).
+  // mlock the weights the runs read (mapped_weight_bytes_read()), the arena and every
+  // session-owned buffer at create; failure is an error naming RLIMIT_MEMLOCK. Weights stay
+  // locked for the process's life (locks do not nest and a Model may be shared by several
+  // Sessions). Converted weights shared with other Sessions stay locked until the last Session
+  // that locked them is destroyed (the locks are counted).
   bool lock_memory = false;
-  // Touch every page of the mapped weights at create, so the first run takes no page faults
-  // (the arena and session buffers are always written at create).
+  // Touch every page of the mapped weights the runs read at create, so the first run takes no
+  // page faults (the arena and session buffers are always written at create).
   bool prefault = false;
   // Runs at create on the zeroed arena (the arena is zeroed again afterwards); warmup_stats()
   // reports the first run and the steady-state (median of the rest) latency.
@@ -128,6 +129,12 @@ class Session {
   // Of those, the bytes held in common with other live Sessions of the same Model (counted once
   // in the process's memory). A snapshot: it changes as those Sessions are created or destroyed.
   size_t shared_converted_weight_bytes() const;
+  // Bytes of the model file's mapped weights that this Session's runs read (alignment padding
+  // between them included): what lock_memory locks and prefault touches. Weights converted at
+  // create are not read again (their copies count in converted_weight_bytes()), nor a stored
+  // Winograd transform the direct convolution does not use, nor weight 0 of a conv that reads
+  // its stored transform; on a CUDA device, none (the device has its copy).
+  size_t mapped_weight_bytes_read() const;
   int threads() const;
   bool reference_kernels() const;
   // Whether run() executes the two DarkNets side by side (SessionOptions::concurrent_branches,

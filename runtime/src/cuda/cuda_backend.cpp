@@ -44,6 +44,8 @@ class CudaBackend final : public Backend {
   size_t converted_weight_bytes() const override { return 0; }  // weights used as stored
   // Device memory is not host memory: nothing for mlock or pre-faulting.
   std::vector<std::pair<void*, size_t>> scratch_regions() const override { return {}; }
+  // The device holds its own copy; the host's mapped weights are read only by the upload.
+  std::vector<std::pair<size_t, size_t>> mapped_weight_ranges(const Model&) const override { return {}; }
   Device device() const override { return Device::kCuda; }
 
  private:
