@@ -32,6 +32,11 @@ struct RowAvx2 {
   static V or_s2(V v, uint32_t m, const float* src) {
     return {_mm256_or_ps(v.lo, even8(m, src)), _mm256_or_ps(v.hi, even8(m >> 16, src + 16))};
   }
+  static __m256 even8u(const float* src) {
+    const __m256 ab = _mm256_shuffle_ps(_mm256_loadu_ps(src), _mm256_loadu_ps(src + 8), _MM_SHUFFLE(2, 0, 2, 0));
+    return _mm256_castpd_ps(_mm256_permute4x64_pd(_mm256_castps_pd(ab), _MM_SHUFFLE(3, 1, 2, 0)));
+  }
+  static V load_s2(const float* src) { return {even8u(src), even8u(src + 16)}; }
   static void store(float* dst, V v) {
     _mm256_storeu_ps(dst, v.lo);
     _mm256_storeu_ps(dst + 8, v.hi);

@@ -20,6 +20,10 @@ struct RowAvx512 {
     const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
     return _mm512_or_ps(v, _mm512_permutex2var_ps(lo, even, hi));
   }
+  static V load_s2(const float* src) {
+    const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    return _mm512_permutex2var_ps(_mm512_loadu_ps(src), even, _mm512_loadu_ps(src + 16));
+  }
   static void store(float* dst, V v) { _mm512_storeu_ps(dst, v); }
 };
 

@@ -5,10 +5,14 @@
 //   R::load(src)                  lane l = src[l], l < 16
 //   R::or_s1(v, m, src)           v | lane l = src[l] where bit l of m is set, 0 elsewhere
 //   R::or_s2(v, m, src)           v | lane l = src[2l] where bit 2l of m (32 bits) is set
+//   R::load_s2(src)               lane l = src[2l], l < 16 (reads src[0..31], no mask)
 //   R::store(dst, v)              16 floats
 // Masked-off lanes are never read (both ISAs suppress faults on them), so a panel row is one
 // masked load per output-row run the panel spans, whatever the borders: the baseline's
 // per-run branches (interior, left/right border, top/bottom) become precomputed lane masks.
+// A panel that is one run over all 16 lanes with every tap of kernel column kx inside the row
+// (the interior of any image wider than 16 outputs) takes plain loads instead: no mask to
+// expand, no OR (`full`).
 // A lane belongs to at most one run and starts at 0, so OR-ing the runs in is exact (the bits of
 // -0.0 and NaN payloads survive), and every variant writes the baseline's bits.
 #pragma once
@@ -31,6 +35,7 @@ struct Run {
   int oy;
   int base;  // ox0·S − k/2 − S·lane0
   uint32_t mask[kIm2colMaxK];
+  uint32_t full;  // bit kx: the run is its panel's only one, over all lanes, mask[kx] all valid
 };
 
 // Runs of each panel (panel q: runs[first[q] .. first[q + 1])); returns their count, or -1 if
@@ -56,6 +61,14 @@ int build_runs(const Im2colSrc& s, int p0, int count, Run* runs, int* first, int
           if (ix >= 0 && ix < s.w) m |= uint32_t(1) << (S * i);
         }
         r.mask[kx] = m;
+      }
+      r.full = 0;
+      if (l == 0 && len == kPanel) {
+        uint32_t all = 0;
+        for (int i = 0; i < kPanel; ++i) all |= uint32_t(1) << (S * i);
+        // Stride 2 loads 2·16 floats, one past the last lane's: it must be in the row too.
+        for (int kx = 0; kx < s.k; ++kx)
+          if (r.mask[kx] == all && r.base + kx + S * kPanel - 1 < s.w) r.full |= uint32_t(1) << kx;
       }
       l += len;
     }
@@ -102,6 +115,15 @@ void spatial(const Im2colSrc& s, int p0, int count, int kk0, int kc, float* dst)
       for (size_t l = 0; l < pf.lines; ++l) __builtin_prefetch(xc + pf.begin + l * 16, 0, 2);
     float* d = dst + r * kPanel;
     for (int q = 0; q < panels; ++q) {
+      if (runs[first[q]].full >> kx & 1) {  // one run, all lanes valid
+        const Run& run = runs[first[q]];
+        const int iy = run.oy * S + ky - pad;
+        if (iy >= 0 && iy < s.h) {
+          const float* src = xc + static_cast<std::ptrdiff_t>(iy) * s.w + run.base + kx;
+          R::store(d + q * panel_stride, S == 1 ? R::load(src) : R::load_s2(src));
+          continue;
+        }
+      }
       typename R::V v = R::zero();
       for (int i = first[q]; i < first[q + 1]; ++i) {
         const Run& run = runs[i];

@@ -86,6 +86,10 @@ TEST(Im2colPanels, SimdVariantsWriteTheBaselinesBits) {
       {3, 9, 3, 3, 1},    {2, 6, 1, 3, 1},    {2, 9, 2, 3, 2},   {3, 12, 14, 5, 1},
       {3, 12, 14, 5, 2},  {2, 11, 13, 7, 1},  {2, 11, 13, 7, 2}, {2, 10, 12, 9, 1},  // k 9: baseline
       {2, 10, 12, 3, 3},  {4, 24, 32, 3, 1},  {4, 24, 64, 3, 2}, {2, 8, 80, 3, 1},
+      // Wide rows: interior panels (one run, every tap inside the row) take unmasked loads;
+      // rows of 50 and 70 outputs also put panels across row ends, and the last panel's
+      // stride-2 window would read one float past the row (and the image).
+      {3, 10, 100, 3, 2}, {3, 6, 70, 3, 1},   {2, 7, 64, 3, 2},  {2, 5, 96, 5, 2},
   };
   for (const Shape& s : shapes)
     for (int block : {128, 384, 32, 48}) check_shape(s, block);
