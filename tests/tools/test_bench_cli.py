@@ -42,6 +42,21 @@ with tempfile.TemporaryDirectory() as d:
     assert r.returncode == 0, r.stderr
     js = json.loads(r.stdout)
     assert js["concurrent_branches"] is False and js["arena_bytes"] < j["arena_bytes"], (js, j)
+    # --lock-memory locks what the runs read, and the report says which weights those are and
+    # what the process has locked (VmLck): at least the arena, unless mlock locks nothing here
+    # (AddressSanitizer makes it a no-op). Where the limit is too small the error names it.
+    r = subprocess.run([osmi, "bench", "--model", model, "--iters", "3", "--json", "--lock-memory", "--prefault"],
+                       env=dict(os.environ, OSMI_ISA="scalar"), capture_output=True, text=True)
+    if r.returncode != 0:
+        assert "RLIMIT_MEMLOCK" in r.stderr, r.stderr
+    else:
+        j = json.loads(r.stdout)
+        assert j["lock_memory"] is True and j["prefault"] is True, j
+        assert 0 < j["weights_read_bytes"] <= j["weights_bytes"], j
+        if j["locked_bytes"] > 0:
+            assert j["locked_bytes"] >= j["arena_bytes"], j
+    j = bench()
+    assert j["lock_memory"] is False and j["locked_bytes"] in (-1, 0), j
     j = bench("--reference-kernels")
     assert j["isa"] == "scalar-reference" and j["kernels"] == "reference", j
     # ...while the reference kernels need the packed weights unpacked once.

@@ -31,6 +31,18 @@ namespace osmi::cli {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// The process's locked memory (VmLck in /proc/self/status), or -1 where there is none to read.
+long long locked_bytes() {
+  std::FILE* f = std::fopen("/proc/self/status", "r");
+  if (!f) return -1;
+  char line[256];
+  long long kib = -1;
+  while (std::fgets(line, sizeof line, f))
+    if (std::sscanf(line, "VmLck: %lld kB", &kib) == 1) break;
+  std::fclose(f);
+  return kib < 0 ? -1 : kib * 1024;
+}
 double ms_between(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
@@ -75,7 +87,7 @@ void fill_inputs(const Model& model, Session& s) {
 }  // namespace
 
 int cmd_bench(const std::vector<std::string>& argv) {
-  Args args(argv, {"--model", "--iters", "--warmup", "--threads", "--budget-ms", "--rate", kDeviceFlag, kPrecisionFlag}, {"--json", "--reference-kernels", "--pin", "--direct-conv"});
+  Args args(argv, {"--model", "--iters", "--warmup", "--threads", "--budget-ms", "--rate", kDeviceFlag, kPrecisionFlag}, {"--json", "--reference-kernels", "--pin", "--direct-conv", "--lock-memory", "--prefault"});
   if (!args.positional().empty()) throw ArgError("unexpected argument '" + args.positional()[0] + "'");
   const std::string path = args.str("--model");
   const long iters = args.integer("--iters", 100, 1, 10000000);
@@ -98,6 +110,8 @@ int cmd_bench(const std::vector<std::string>& argv) {
   so.reference_kernels = args.has("--reference-kernels");
   so.pin_threads = args.has("--pin");
   so.winograd_convs = !args.has("--direct-conv");
+  so.lock_memory = args.has("--lock-memory");  // an mlock failure names RLIMIT_MEMLOCK
+  so.prefault = args.has("--prefault");
   so.device = device;
   so.cuda_precision = precision;
   std::unique_ptr<Session> session;
@@ -197,6 +211,9 @@ int cmd_bench(const std::vector<std::string>& argv) {
       {"session_converted_weight_bytes", session->converted_weight_bytes()},
       {"weights_bytes", model->data_size()},
       {"weights_read_bytes", session->mapped_weight_bytes_read()},
+      {"lock_memory", so.lock_memory},
+      {"prefault", so.prefault},
+      {"locked_bytes", locked_bytes()},
       {"peak_rss_bytes", u2.max_rss_kb * 1024},
       {"rss_growth_init_bytes", (u1.max_rss_kb - u0.max_rss_kb) * 1024},
       {"steady_minor_faults", u2.minor_faults - u1.minor_faults},
@@ -227,6 +244,7 @@ int cmd_bench(const std::vector<std::string>& argv) {
               session->arena_bytes(), session->extra_scratch_bytes(), on_cuda ? "device" : "per-thread",
               session->converted_weight_bytes(), model->data_size(), session->mapped_weight_bytes_read(),
               u2.max_rss_kb, u2.minor_faults - u1.minor_faults);
+  if (so.lock_memory) std::printf("locked (mlock, VmLck): %lld B\n", locked_bytes());
   return 0;
 }
 
