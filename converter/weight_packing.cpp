@@ -80,16 +80,21 @@ Status pack_weights(graph::Graph* g) {
   return Status::Ok();
 }
 
+kernels::Conv2dShape conv_shape(const graph::Graph& g, const graph::Op& op) {
+  const auto& o = std::get<graph::Conv2dOpts>(op.options);
+  const auto& x = g.tensors[op.inputs[0]].shape;
+  const auto& w = g.tensors[op.weights[0]].shape;
+  return {static_cast<int>(x[0]), static_cast<int>(x[1]), static_cast<int>(x[2]), static_cast<int>(w[0]),
+          o.kernel, o.stride};
+}
+
 Status add_winograd_weights(graph::Graph* g, int* added) {
   *added = 0;
   for (graph::Op& op : g->ops) {
-    const auto* o = std::get_if<graph::Conv2dOpts>(&op.options);
-    if (!o || op.weights.size() != 2 || op.inputs.empty()) continue;
-    const graph::Tensor& x = g->tensors[op.inputs[0]];
+    if (!std::holds_alternative<graph::Conv2dOpts>(op.options) || op.weights.size() != 2 || op.inputs.empty())
+      continue;
     const graph::Tensor& w = g->tensors[op.weights[0]];
-    const kernels::Conv2dShape cs{static_cast<int>(x.shape[0]), static_cast<int>(x.shape[1]),
-                                  static_cast<int>(x.shape[2]), static_cast<int>(w.shape[0]),
-                                  o->kernel, o->stride};
+    const kernels::Conv2dShape cs = conv_shape(*g, op);
     if (!kernels::conv_winograd_pays(cs)) continue;
     if (w.packing != format::kPackingRowMajor)
       return Status(StatusCode::kInternal, "winograd: weight '" + w.name + "' is already packed");
@@ -107,7 +112,7 @@ Status add_winograd_weights(graph::Graph* g, int* added) {
     if (u.stored_floats() != kernels::conv_winograd_weight_floats(cs))
       return Status(StatusCode::kInternal, "winograd: size of '" + u.name + "' disagrees with the kernels");
     op.weights.push_back(static_cast<int>(g->tensors.size()));
-    g->tensors.push_back(std::move(u));  // invalidates x and w, read no more
+    g->tensors.push_back(std::move(u));  // invalidates w, read no more
     ++*added;
   }
   return Status::Ok();

@@ -12,6 +12,7 @@
 // Biases, norms and weights used as op inputs stay row-major.
 #pragma once
 #include "graph/ir.h"
+#include "osmi/kernels/conv.h"
 #include "osmi/status.h"
 
 namespace osmi::convert {
@@ -19,6 +20,10 @@ namespace osmi::convert {
 // Works on shapes-only graphs too (sets packing so sizes and the plan are those of the file).
 // A weight claimed by two ops in different layouts is an error naming it.
 Status pack_weights(graph::Graph* g);
+
+// The kernels' shape of a Conv2d op of the graph: input [cin][h][w], weight [cout][...], kernel
+// and stride from its options.
+kernels::Conv2dShape conv_shape(const graph::Graph& g, const graph::Op& op);
 
 // `osmi-convert --winograd-weights`: gives every Conv2d the optimized runtime runs as Winograd
 // (kernels::conv_winograd_pays: 3x3, stride 1, >= 16 input channels) a third weight

@@ -38,6 +38,14 @@ struct Run {
   uint32_t full;  // bit kx: the run is its panel's only one, over all lanes, mask[kx] all valid
 };
 
+// The mask of a run over all kPanel lanes: bit S·l for every lane l.
+template <int S>
+constexpr uint32_t kAllLanes = [] {
+  uint32_t m = 0;
+  for (int i = 0; i < kPanel; ++i) m |= uint32_t(1) << (S * i);
+  return m;
+}();
+
 // Runs of each panel (panel q: runs[first[q] .. first[q + 1])); returns their count, or -1 if
 // they do not fit in max_runs.
 template <int S>
@@ -64,11 +72,9 @@ int build_runs(const Im2colSrc& s, int p0, int count, Run* runs, int* first, int
       }
       r.full = 0;
       if (l == 0 && len == kPanel) {
-        uint32_t all = 0;
-        for (int i = 0; i < kPanel; ++i) all |= uint32_t(1) << (S * i);
         // Stride 2 loads 2·16 floats, one past the last lane's: it must be in the row too.
         for (int kx = 0; kx < s.k; ++kx)
-          if (r.mask[kx] == all && r.base + kx + S * kPanel - 1 < s.w) r.full |= uint32_t(1) << kx;
+          if (r.mask[kx] == kAllLanes<S> && r.base + kx + S * kPanel - 1 < s.w) r.full |= uint32_t(1) << kx;
       }
       l += len;
     }

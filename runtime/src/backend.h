@@ -4,7 +4,6 @@
 // when asked to (bisecting); the CUDA backend (cuda/cuda_backend.cpp, built with OSMI_CUDA=ON)
 // implements the same interface on a device arena.
 #pragma once
-#include <algorithm>
 #include <cstddef>
 #include <memory>
 #include <string>
@@ -51,8 +50,8 @@ class Backend {
   // The ranges of the mapped data section its runs read, as (offset, bytes) sorted and disjoint:
   // what lock_memory locks and prefault touches. Weights converted at prepare are read no more
   // (their copies are locked through lock_converted_weights), nor are weights no bound kernel
-  // reads. The default, the whole section, is always safe.
-  virtual std::vector<std::pair<size_t, size_t>> mapped_weight_ranges(const Model& model) const;
+  // reads.
+  virtual std::vector<std::pair<size_t, size_t>> mapped_weight_ranges(const Model& model) const = 0;
   // The scratch allocations as (address, bytes), for mlock (this backend's alone).
   virtual std::vector<std::pair<void*, size_t>> scratch_regions() const = 0;
   // lock_memory for the converted weights, which may be shared: counted per buffer, so one
@@ -67,27 +66,6 @@ class Backend {
 
 std::unique_ptr<Backend> make_cpu_backend();
 
-// (offset, bytes) ranges sorted and merged: a range that starts within `gap` bytes of the end of
-// the previous one (the data section's alignment padding) joins it. Empty ranges are dropped.
-inline std::vector<std::pair<size_t, size_t>> merge_ranges(std::vector<std::pair<size_t, size_t>> r,
-                                                           size_t gap) {
-  std::sort(r.begin(), r.end());
-  std::vector<std::pair<size_t, size_t>> out;
-  for (const auto& [off, bytes] : r) {
-    if (bytes == 0) continue;
-    if (!out.empty() && off <= out.back().first + out.back().second + gap) {
-      out.back().second = std::max(out.back().first + out.back().second, off + bytes) - out.back().first;
-    } else {
-      out.emplace_back(off, bytes);
-    }
-  }
-  return out;
-}
-
-inline std::vector<std::pair<size_t, size_t>> Backend::mapped_weight_ranges(const Model& model) const {
-  if (model.data_size() == 0) return {};
-  return {{0, model.data_size()}};
-}
 
 // The one place that maps a Device to a backend (defined in cpu_backend.cpp). kCpu: the CPU
 // backend. kCuda: the CUDA backend when built (OSMI_HAVE_CUDA) and a device is visible, else an

@@ -237,11 +237,9 @@ class CpuBackend final : public Backend {
     if (model_->graph().tensors()->Get(t)->kind() == fb::TensorKind::Weight) mark_mapped_read(t);
     return input_data(*model_, arena_, t);
   }
-  // Weights the bound steps read from the mapped file (view in place, or a Weight op input).
-  void mark_mapped_read(int tensor) const {
-    if (static_cast<size_t>(tensor) >= mapped_read_.size()) mapped_read_.resize(static_cast<size_t>(tensor) + 1, 0);
-    mapped_read_[static_cast<size_t>(tensor)] = 1;
-  }
+  // Weights the bound steps read from the mapped file (view in place, or a Weight op input);
+  // prepare sized mapped_read_ to the tensor count before binding.
+  void mark_mapped_read(int tensor) const { mapped_read_[static_cast<size_t>(tensor)] = 1; }
   const float* opt_in(const fb::Op& op, bool present, int i) const { return present ? in(op, i) : nullptr; }
   float* out(const fb::Op& op) const { return arena_data(*model_, arena_, op.outputs()->Get(0)); }
   float* scratch(const fb::Op& op) const { return arena_data(*model_, arena_, op.scratch()); }
@@ -638,13 +636,28 @@ Step CpuBackend::bind(const fb::Op& op) {
   return bind_reference(op);
 }
 
+// (offset, bytes) ranges sorted and merged: a range that starts within `gap` bytes of the end of
+// the previous one (the data section's alignment padding) joins it. Empty ranges are dropped.
+std::vector<std::pair<size_t, size_t>> merge_ranges(std::vector<std::pair<size_t, size_t>> r, size_t gap) {
+  std::sort(r.begin(), r.end());
+  std::vector<std::pair<size_t, size_t>> out;
+  for (const auto& [off, bytes] : r) {
+    if (bytes == 0) continue;
+    if (!out.empty() && off <= out.back().first + out.back().second + gap) {
+      out.back().second = std::max(out.back().first + out.back().second, off + bytes) - out.back().first;
+    } else {
+      out.emplace_back(off, bytes);
+    }
+  }
+  return out;
+}
+
 std::vector<std::pair<size_t, size_t>> CpuBackend::mapped_weight_ranges(const Model& model) const {
   std::vector<std::pair<size_t, size_t>> r;
   const auto* tensors = model.graph().tensors();
-  for (size_t i = 0; i < mapped_read_.size() && i < tensors->size(); ++i)
-    if (mapped_read_[i] && tensors->Get(static_cast<uint32_t>(i))->size() > 0)
-      r.emplace_back(tensors->Get(static_cast<uint32_t>(i))->offset(), tensors->Get(static_cast<uint32_t>(i))->size());
-  return detail::merge_ranges(std::move(r), format::kDataAlignment);
+  for (uint32_t i = 0; i < mapped_read_.size(); ++i)
+    if (mapped_read_[i]) r.emplace_back(tensors->Get(i)->offset(), tensors->Get(i)->size());
+  return merge_ranges(std::move(r), format::kDataAlignment);
 }
 
 Status CpuBackend::prepare(const Model& model, unsigned char* arena, const BackendOptions& options) {

@@ -29,13 +29,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-kernels::Conv2dShape conv_shape(const graph::Graph& g, const graph::Op& op) {
-  const auto& o = std::get<graph::Conv2dOpts>(op.options);
-  const auto& x = g.tensors[op.inputs[0]].shape;
-  const auto& w = g.tensors[op.weights[0]].shape;
-  return {int(x[0]), int(x[1]), int(x[2]), int(w[0]), o.kernel, o.stride};
-}
-
 TEST(WinogradWeights, StoredExactlyWhereTheRuntimeRunsWinograd) {
   const graph::ModelConfig c = testing::load_named_config("tiny");
   graph::Graph g;
