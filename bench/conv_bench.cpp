@@ -81,8 +81,8 @@ void counters(benchmark::State& st, double flops, int threads, double peak1, int
   st.counters["count"] = count;
 }
 
-// wino: conv2d_winograd (3x3 s1 only); GFLOPS still counts the direct convolution's FLOPs
-// (an effective rate: the Winograd path executes 4/9 of the multiplies).
+// wino: conv2d_winograd (3x3, stride 1 or 2); GFLOPS still counts the direct convolution's FLOPs
+// (an effective rate: the Winograd path executes 4/9 of the multiplies, 25/36 at stride 2).
 void bm_ours(benchmark::State& st, ConvCase c, int threads, k::Isa isa, bool wino = false) {
   if (!k::set_isa(isa)) {
     st.SkipWithError("ISA not supported here");
@@ -194,8 +194,8 @@ struct Backbone {
   }
 };
 
-// wino: the 3x3 stride-1 convs on conv2d_winograd, the rest on conv2d_packed (as the runtime
-// runs them by default).
+// wino: the convs conv_winograd_pays for (3x3 stride 1, and stride 2 from 128 input channels) on
+// conv2d_winograd, the rest on conv2d_packed (as the runtime runs them by default).
 void bm_backbone_ours(benchmark::State& st, int threads, bool wino = false) {
   Backbone bb(480, 640);
   std::vector<std::vector<float>> packed;

@@ -132,8 +132,9 @@ def main():
     md += [t, ""]
     md += ["## Convolutions at 480×640 (LeakyReLU fused; `count` = occurrences per DarkNet / fusion branch)", "",
            "`ours` is the direct implicit-GEMM convolution, `winograd` the F(2×2, 3×3) one the runtime uses for "
-           "3×3 stride-1 convs by default; its GF/s and % peak are effective (the direct convolution's FLOPs "
-           "over its time: it multiplies 4/9 as often, so it can pass 100%).", ""]
+           "3×3 stride-1 convs by default (and its stride-2 variant, for the stride-2 convs from 128 input "
+           "channels: `conv_winograd_pays`); its GF/s and % peak are effective (the direct convolution's FLOPs "
+           "over its time: it multiplies 4/9 as often, 25/36 at stride 2, so it can pass 100%).", ""]
     t, crows = table(rc, "conv", ["opencv"], isa, wino=True)
     md += [t, ""]
     md += ["## Darknet-53 backbone (52 convs, 480×640), ours vs OpenCV DNN readNetFromDarknet", ""]

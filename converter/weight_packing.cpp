@@ -95,7 +95,8 @@ Status add_winograd_weights(graph::Graph* g, int* added) {
       continue;
     const graph::Tensor& w = g->tensors[op.weights[0]];
     const kernels::Conv2dShape cs = conv_shape(*g, op);
-    if (!kernels::conv_winograd_pays(cs)) continue;
+    // The format's WinogradF2x3 is the stride-1 transform; a session makes stride 2's itself.
+    if (cs.stride != 1 || !kernels::conv_winograd_pays(cs)) continue;
     if (w.packing != format::kPackingRowMajor)
       return Status(StatusCode::kInternal, "winograd: weight '" + w.name + "' is already packed");
     graph::Tensor u;

@@ -1,4 +1,6 @@
-// Winograd F(2x2, 3x3) convolution (conv_winograd.h) on the packed-GEMM micro-kernels.
+// Winograd F(2x2, 3x3) convolution (conv_winograd.h) on the packed-GEMM micro-kernels; stride 2
+// runs the same driver with the 25-plane transform (winograd_f2x3s2_transforms_impl.h) in place of
+// the 16 planes below.
 //
 // Per chunk (a block of <= 64 output tiles = 256 pixels, or a whole image of <= 96 tiles, x a
 // range of 12-channel tiles, one pool task):
@@ -47,6 +49,12 @@ constexpr size_t kVKeepBytes = size_t(10) << 20;  // 10 MiB
 int round_up(int v, int m) { return (v + m - 1) / m * m; }
 int ceil_div(int a, int b) { return (a + b - 1) / b; }
 
+// Transform positions ξ (GEMMs per K block): the 4x4 patch of stride 1, the 5x5 of stride 2.
+int wino_planes(const Conv2dShape& s) { return s.stride == 2 ? 25 : 16; }
+// The 2x2 output tiles cover the output (the input's size at stride 1).
+int tiles_h(const Conv2dShape& s) { return ceil_div(s.out_h(), 2); }
+int tiles_w(const Conv2dShape& s) { return ceil_div(s.out_w(), 2); }
+
 struct TileBlocking {
   int tb;      // tiles per block (multiple of 16)
   int blocks;
@@ -67,23 +75,25 @@ struct ScratchLayout {
   // instead of each chunk transforming all of it again (the fusion's 15x20 convs at 2 threads).
   bool shared_v;
   size_t shared;   // floats of the shared region (0 unless shared_v)
-  size_t v_block;  // floats of one K block's V: 16 · tb · kc
+  size_t v_block;  // floats of one K block's V: planes · tb · kc
   size_t v, m, work, total;  // per-thread offsets and slice size
 };
 ScratchLayout scratch_layout(const Conv2dShape& s, const TileBlocking& tbk, int threads) {
   const int cs = std::min(round_up(s.cout, kTile), kCoSubTiles * kTile);
   const int kc = std::min(kKc, std::max(s.cin, 1));
   const int kblocks = ceil_div(std::max(s.cin, 1), kc);
+  const size_t planes = static_cast<size_t>(wino_planes(s));
   ScratchLayout l;
-  l.v_block = static_cast<size_t>(16) * tbk.tb * kc;
+  l.v_block = planes * tbk.tb * kc;
   const bool fits = l.v_block * kblocks * sizeof(float) <= kVKeepBytes;
   l.keep_v = kblocks > 1 || ceil_div(s.cout, kTile) > kCoSubTiles ? fits : true;
   l.shared_v = threads > 1 && tbk.blocks == 1 && ceil_div(s.cout, kTile) > 1 && fits;
   l.shared = l.shared_v ? l.v_block * kblocks : 0;
   l.v = 0;
   l.m = l.v + (l.shared_v ? 0 : l.v_block * (l.keep_v ? kblocks : 1));
-  l.work = l.m + static_cast<size_t>(16) * cs * tbk.tb;
-  l.total = l.work + static_cast<size_t>(round_up(16 * (kMaxSingleTb + 2), 16));
+  l.work = l.m + planes * cs * tbk.tb;
+  const int work_rows = s.stride == 2 ? detail::kWinoS2WorkRows : detail::kWinoWorkRows;
+  l.total = l.work + static_cast<size_t>(round_up(work_rows * (kMaxSingleTb + 2), 16));
   return l;
 }
 
@@ -91,7 +101,7 @@ struct WinoJob {
   const UkTable* t;
   detail::WinoTransforms tr;
   Conv2dShape s;
-  int th, tw, ntiles, kc;
+  int planes, oh, ow, th, tw, ntiles, kc;
   const float* x;
   const float* u;
   const float* bias;
@@ -132,7 +142,7 @@ void wino_chunk(const WinoJob& j, int chunk, int thread) {
     in.cl0 = 0;
     in.cl1 = in.kc;
     in.v = v_of(ci0 / j.kc);
-    j.tr.input(in);
+    (j.s.stride == 2 ? j.tr.input_s2 : j.tr.input)(in);
   };
   if (j.sl.keep_v && !j.sl.shared_v)
     for (int ci0 = 0; ci0 < cin; ci0 += j.kc) transform(ci0);
@@ -156,7 +166,7 @@ void wino_chunk(const WinoJob& j, int chunk, int thread) {
       const size_t xi_stride = static_cast<size_t>(panels) * kc * kPanel;
       const int pf_lines = (kc * kTile + 15) / 16;
       const int pf_share = (pf_lines + subs - 1) / subs;
-      for (int xi = 0; xi < 16; ++xi) {
+      for (int xi = 0; xi < j.planes; ++xi) {
         for (int pp = 0; pp * tile_cols < nt; ++pp) {
           const int np = std::min(t.np_max, panels - pp * t.np_max);
           const detail::UkFn* fns = t.fn[np - 1];
@@ -183,22 +193,43 @@ void wino_chunk(const WinoJob& j, int chunk, int thread) {
         }
       }
     }
-    const detail::WinoOutput out{m, ms, tb, cs0, j.s.h, j.s.w, j.tw, t0, nt, cs0,
+    const detail::WinoOutput out{m, ms, tb, cs0, j.oh, j.ow, j.tw, t0, nt, cs0,
                                  std::min(cout, ce * kTile), j.bias, j.res, j.act, j.slope, j.y};
-    j.tr.output(out);
+    (j.s.stride == 2 ? j.tr.output_s2 : j.tr.output)(out);
   }
 }
 
 }  // namespace
 
 size_t conv_winograd_weight_floats(const Conv2dShape& s) {
-  return static_cast<size_t>(16) * round_up(s.cout, kTile) * s.cin;
+  return static_cast<size_t>(wino_planes(s)) * round_up(s.cout, kTile) * s.cin;
 }
 
 namespace {
 
+constexpr int kMaxPlanes = 25;
+
 // U = G g Gᵀ for one 3x3 kernel g (taps g(ky, kx) = g[ky·ts + kx·tx]), in double, rounded once;
-// G = [1 0 0; ½ ½ ½; ½ −½ ½; 0 0 1]. u[4r + c].
+// stride 1: G = [1 0 0; ½ ½ ½; ½ −½ ½; 0 0 1], u[4r + c].
+// Stride 2: G = [1 0 0; 1 0 1; 0 0 1; 0 1 0; 0 1 0] (winograd_f2x3s2_transforms_impl.h), u[5r + c].
+void winograd_u_s2(const float* g, size_t ts, size_t tx, float u[25]) {
+  double gg[5][3];
+  for (int c = 0; c < 3; ++c) {
+    const double g0 = g[c * tx], g1 = g[ts + c * tx], g2 = g[2 * ts + c * tx];
+    gg[0][c] = g0;
+    gg[1][c] = g0 + g2;
+    gg[2][c] = g2;
+    gg[3][c] = g1;
+    gg[4][c] = g1;
+  }
+  for (int r = 0; r < 5; ++r) {
+    u[5 * r + 0] = static_cast<float>(gg[r][0]);
+    u[5 * r + 1] = static_cast<float>(gg[r][0] + gg[r][2]);
+    u[5 * r + 2] = static_cast<float>(gg[r][2]);
+    u[5 * r + 3] = static_cast<float>(gg[r][1]);
+    u[5 * r + 4] = static_cast<float>(gg[r][1]);
+  }
+}
 void winograd_u(const float* g, size_t ts, size_t tx, float u[16]) {
   double gg[4][3];
   for (int c = 0; c < 3; ++c) {
@@ -219,17 +250,18 @@ void winograd_u(const float* g, size_t ts, size_t tx, float u[16]) {
 // U of output channel co, input channel ci, from either weight layout: the plain [Cout,Cin,3,3]
 // tensor or the GEMM packer's 12-row tiles (tiles12[(t·K + ci·9 + 3ky + kx)·12 + i], taps 12
 // floats apart). One place for the index math, shared by the packers and the matcher below.
-void winograd_u_of(const Conv2dShape& s, const float* w, bool tiles12, int co, int ci, float u[16]) {
+void winograd_u_of(const Conv2dShape& s, const float* w, bool tiles12, int co, int ci, float u[kMaxPlanes]) {
+  const auto transform = s.stride == 2 ? &winograd_u_s2 : &winograd_u;
   if (tiles12) {
     const size_t kdim = static_cast<size_t>(s.cin) * 9;
-    winograd_u(w + (static_cast<size_t>(co / kTile) * kdim + static_cast<size_t>(ci) * 9) * kTile + co % kTile,
-               3 * kTile, kTile, u);
+    transform(w + (static_cast<size_t>(co / kTile) * kdim + static_cast<size_t>(ci) * 9) * kTile + co % kTile,
+              3 * kTile, kTile, u);
   } else {
-    winograd_u(w + (static_cast<size_t>(co) * s.cin + ci) * 9, 3, 1, u);
+    transform(w + (static_cast<size_t>(co) * s.cin + ci) * 9, 3, 1, u);
   }
 }
 
-// Packed U: 16 planes of round_up(Cout, 12)·Cin floats; in plane ξ, (co, ci) sits at
+// Packed U: 16 (stride 2: 25) planes of round_up(Cout, 12)·Cin floats; in plane ξ, (co, ci) sits at
 // (co/12·Cin + ci)·12 + co%12. winograd_plane_floats is the plane stride.
 size_t winograd_plane_floats(const Conv2dShape& s) {
   return static_cast<size_t>(ceil_div(s.cout, kTile)) * s.cin * kTile;
@@ -238,7 +270,7 @@ size_t winograd_packed_offset(const Conv2dShape& s, int co, int ci) {
   return (static_cast<size_t>(co / kTile) * s.cin + ci) * kTile + co % kTile;
 }
 
-// Both packers walk tile by tile, channel by channel, so each of the 16 U planes is written
+// Both packers walk tile by tile, channel by channel, so each of the U planes is written
 // as one sequential run of 12 floats per (tile, ci): conversion of the paper model's 3x3 convs
 // (0.6 GB in) is memory-bound, not scattered. With a pool the 12-channel tiles are shared out
 // (each tile's output is its own, so the result does not depend on the thread count): session
@@ -251,8 +283,8 @@ void pack_winograd(const Conv2dShape& s, const float* w, bool tiles12, float* pa
     bool tiles12;
     float* packed;
     size_t plane;
-    int tiles, chunks;
-  } job{&s, w, tiles12, packed, winograd_plane_floats(s), tiles, 1};
+    int planes, tiles, chunks;
+  } job{&s, w, tiles12, packed, winograd_plane_floats(s), wino_planes(s), tiles, 1};
   auto body = [](void* ctx, int chunk, int) {
     const Job& j = *static_cast<const Job*>(ctx);
     const int cin = j.s->cin, cout = j.s->cout;
@@ -260,14 +292,14 @@ void pack_winograd(const Conv2dShape& s, const float* w, bool tiles12, float* pa
     const int t1 = static_cast<int>(int64_t(j.tiles) * (chunk + 1) / j.chunks);
     for (int t = t0; t < t1; ++t)
       for (int ci = 0; ci < cin; ++ci) {
-        float u[kTile][16];
+        float u[kTile][kMaxPlanes];
         for (int i = 0; i < kTile; ++i) {
           const int co = t * kTile + i;
           if (co < cout) winograd_u_of(*j.s, j.w, j.tiles12, co, ci, u[i]);
-          else std::fill(u[i], u[i] + 16, 0.0f);
+          else std::fill(u[i], u[i] + kMaxPlanes, 0.0f);
         }
         float* dst = j.packed + winograd_packed_offset(*j.s, t * kTile, ci);
-        for (int xi = 0; xi < 16; ++xi)
+        for (int xi = 0; xi < j.planes; ++xi)
           for (int i = 0; i < kTile; ++i) dst[xi * j.plane + i] = u[i][xi];
       }
   };
@@ -293,17 +325,17 @@ void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* til
 bool conv_winograd_u_matches(const Conv2dShape& s, const float* w, bool tiles12, const float* packed_u,
                              int co, int ci) {
   if (co < 0 || co >= s.cout || ci < 0 || ci >= s.cin) return false;
-  float u[16];
+  float u[kMaxPlanes];
   winograd_u_of(s, w, tiles12, co, ci, u);
   const size_t plane = winograd_plane_floats(s);
   const float* p = packed_u + winograd_packed_offset(s, co, ci);
-  for (int xi = 0; xi < 16; ++xi)
+  for (int xi = 0; xi < wino_planes(s); ++xi)
     if (std::memcmp(&p[xi * plane], &u[xi], sizeof(float)) != 0) return false;
   return true;
 }
 
 size_t conv2d_winograd_scratch_floats(const Conv2dShape& s, int threads) {
-  const int ntiles = ceil_div(s.h, 2) * ceil_div(s.w, 2);
+  const int ntiles = tiles_h(s) * tiles_w(s);
   const int th = std::max(threads, 1);
   const ScratchLayout l = scratch_layout(s, tile_blocking(ntiles), th);
   return l.shared + static_cast<size_t>(th) * l.total;
@@ -319,8 +351,11 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
   j.t = &t;
   j.tr = detail::winograd_f2x3_transforms_for(t.isa);
   j.s = s;
-  j.th = ceil_div(s.h, 2);
-  j.tw = ceil_div(s.w, 2);
+  j.planes = wino_planes(s);
+  j.oh = s.out_h();
+  j.ow = s.out_w();
+  j.th = tiles_h(s);
+  j.tw = tiles_w(s);
   j.ntiles = j.th * j.tw;
   j.kc = std::min(kKc, std::max(s.cin, 1));
   j.x = x;
@@ -337,8 +372,8 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
   j.co_blocks = 1;
   if (s.cin <= 0) {  // no taps: bias and activation only (conv2d_ref's empty sum)
     for (int co = 0; co < s.cout; ++co)
-      for (size_t p = 0; p < static_cast<size_t>(s.h) * s.w; ++p) {
-        const size_t i = static_cast<size_t>(co) * s.h * s.w + p;
+      for (size_t p = 0; p < static_cast<size_t>(j.oh) * j.ow; ++p) {
+        const size_t i = static_cast<size_t>(co) * j.oh * j.ow + p;
         y[i] = apply_act(bias ? bias[co] : 0.0f, act, slope) + (residual ? residual[i] : 0.0f);
       }
     return;
@@ -373,7 +408,7 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
         in.cl0 = ci - in.ci0;
         in.cl1 = std::min(c1, in.ci0 + in.kc) - in.ci0;
         in.v = jj.scratch + kb * jj.sl.v_block;
-        jj.tr.input(in);
+        (jj.s.stride == 2 ? jj.tr.input_s2 : jj.tr.input)(in);
         ci = in.ci0 + in.cl1;
       }
     };

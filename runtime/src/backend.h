@@ -26,7 +26,7 @@ struct BackendOptions {
   // CPU, 2 pool threads: run the two DarkNets side by side when the file's plan allows it
   // (branch_plan.h); off, or a plan that does not allow it, runs them one after the other.
   bool concurrent_branches = true;
-  // CPU, optimized mode: 3x3 stride-1 convs on conv2d_winograd (SessionOptions::winograd_convs).
+  // CPU, optimized mode: 3x3 stride-1 (and wide stride-2) convs on conv2d_winograd (SessionOptions::winograd_convs).
   bool winograd_convs = true;
 };
 

@@ -68,7 +68,7 @@ struct FillStep { size_t n; float value; float* y; };
 // float* so the shared session buffer can be patched in like the other steps' scratch.
 struct SinkhornStep { int n1, n2; const float *src, *dst; double reg; int max_iter; double tol; bool simd; float* scratch; float* cost; };
 // ---- optimized steps (pool from the backend) ----
-// wino: conv2d_winograd (3x3 stride 1, w in the Winograd layout), else conv2d_packed.
+// wino: conv2d_winograd (3x3 stride 1 or 2, w in that stride's Winograd layout), else conv2d_packed.
 struct PConvStep { k::Conv2dShape s; const float *x, *w, *b, *res; k::Act act; float slope; float *y, *scratch; bool wino; };
 struct PLinearStep { int m, n, kk; const float *x, *w; k::GemmEpilogue ep; float* y; };
 struct PLayerNormStep { int m, n; const float *x, *res, *gamma, *beta; float eps; float* y; };
@@ -187,7 +187,9 @@ struct Floats {
 // when the file has them (osmi-convert --winograd-weights, used in place), else converted here
 // from its first. kUnread: a weight the bound kernel does not read (a Conv2d's weight 0 when its
 // stored U is read; its U when the conv runs another kernel), so it is neither converted nor viewed.
-enum class Layout { kPlain, kGemm, kConv, kWinograd, kUnread };
+// kWinogradS2: the stride-2 transform's 25 planes (25/9 of the weight), always converted here: a
+// model file stores U for stride 1 only.
+enum class Layout { kPlain, kGemm, kConv, kWinograd, kWinogradS2, kUnread };
 
 class CpuBackend final : public Backend {
  public:
@@ -302,11 +304,14 @@ class CpuBackend final : public Backend {
   Floats extra_[3];
 };
 
+// No tensor of a loaded file has this packing (graph_check admits the format's ids only).
+constexpr uint32_t kNoFilePacking = 0xffffffffu;
 uint32_t packing_of(Layout l) {
   switch (l) {
     case Layout::kGemm: return format::kPackingGemmPanel16;
     case Layout::kConv: return format::kPackingConvRowTile12;
     case Layout::kWinograd: return format::kPackingWinogradF2x3;
+    case Layout::kWinogradS2: return kNoFilePacking;
     case Layout::kPlain:
     case Layout::kUnread: break;
   }
@@ -337,10 +342,11 @@ Status CpuBackend::convert(int tensor, Layout layout) {
       fill = [=](float* d) { unpack_gemm_panel16(rows, per_row, src, d); };
     else
       fill = [=](float* d) { unpack_conv_tile12(rows, per_row, src, d); };
-  } else if (layout == Layout::kWinograd) {
-    // U = G g Gᵀ from the file's 12-row-tile or row-major [cout][cin][3][3] layout.
+  } else if (layout == Layout::kWinograd || layout == Layout::kWinogradS2) {
+    // U = G g Gᵀ from the file's 12-row-tile or row-major [cout][cin][3][3] layout (the
+    // transform depends on the stride only, not on the image size).
     const int cin = static_cast<int>(t.shape()->Get(1));
-    const k::Conv2dShape cs{cin, 1, 1, static_cast<int>(rows), 3, 1};
+    const k::Conv2dShape cs{cin, 1, 1, static_cast<int>(rows), 3, layout == Layout::kWinogradS2 ? 2 : 1};
     floats = k::conv_winograd_weight_floats(cs);
     ThreadPool* pool = pool_;
     if (t.packing() == format::kPackingConvRowTile12) {
@@ -383,7 +389,9 @@ k::Conv2dShape conv_shape(const Model& m, const fb::Op& op) {
 }
 
 CpuBackend::ConvWeight CpuBackend::conv_weight(const fb::Op& op) const {
-  if (!runs_winograd(conv_shape(*model_, op))) return {0, Layout::kConv};
+  const k::Conv2dShape s = conv_shape(*model_, op);
+  if (!runs_winograd(s)) return {0, Layout::kConv};
+  if (s.stride == 2) return {0, Layout::kWinogradS2};  // check_conv admits a stored U at stride 1 only
   return {op.weights()->size() == 3 ? 2 : 0, Layout::kWinograd};
 }
 
@@ -551,7 +559,7 @@ Step CpuBackend::bind(const fb::Op& op) {
       const auto& o = *op.options_as_Conv2dOptions();
       const k::Conv2dShape s = conv_shape(m, op);
       const ConvWeight cw = conv_weight(op);
-      const bool wino = cw.layout == Layout::kWinograd;
+      const bool wino = cw.layout == Layout::kWinograd || cw.layout == Layout::kWinogradS2;
       float* sc = opt_scratch(op, wino ? k::conv2d_winograd_scratch_floats(s, threads_)
                                        : k::conv2d_scratch_floats(s, threads_), &extra);
       return Step{PConvStep{s, in(op, 0), view(op.weights()->Get(cw.slot), cw.layout), w(op, 1),

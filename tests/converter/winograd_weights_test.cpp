@@ -41,7 +41,8 @@ TEST(WinogradWeights, StoredExactlyWhereTheRuntimeRunsWinograd) {
   for (const graph::Op& op : g.ops) {
     if (!std::holds_alternative<graph::Conv2dOpts>(op.options)) continue;
     const kernels::Conv2dShape s = conv_shape(g, op);
-    if (!kernels::conv_winograd_pays(s)) {
+    // Stride 2 runs as Winograd too where it pays, but its transform is made by the session.
+    if (s.stride != 1 || !kernels::conv_winograd_pays(s)) {
       EXPECT_EQ(op.weights.size(), 2u) << op.name;
       stride2 += s.stride != 1;
       thin += s.k == 3 && s.stride == 1 && s.cin < 16;

@@ -36,18 +36,34 @@ const auto runnable_isas = osmi::test::supported_isas;
 using osmi::test::IsaGuard;
 
 constexpr float kCanary = -4321.25f;
-const double kG[4][3] = {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}};
-const double kBt[4][4] = {{1, 0, -1, 0}, {0, 1, 1, 0}, {0, -1, 1, 0}, {0, 1, 0, -1}};
-const double kAt[2][4] = {{1, 1, 1, 0}, {0, 1, -1, -1}};
 
-// |G| |g| |G|ᵀ for one 3x3 kernel.
-void abs_u(const float* g, double ua[16]) {
-  for (int r = 0; r < 4; ++r)
-    for (int c = 0; c < 4; ++c) {
+// The transforms, written out as matrices (the kernel's are hand-expanded expressions): the
+// patch of a 2x2 output tile is alpha x alpha input samples from (step·ty − 1, step·tx − 1).
+struct Transform {
+  int alpha, step;
+  double g[5][3], bt[5][5], at[2][5];
+};
+// Stride 1, Lavin & Gray's F(2x2, 3x3).
+const Transform kF2x3{4, 2,
+                      {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}},
+                      {{1, 0, -1, 0}, {0, 1, 1, 0}, {0, -1, 1, 0}, {0, 1, 0, -1}},
+                      {{1, 1, 1, 0}, {0, 1, -1, -1}}};
+// Stride 2: the odd samples of d = x(−1..3) through F(2, 2) with taps (w0, w2), the even ones
+// times w1 (conv_winograd.h).
+const Transform kF2x3S2{5, 4,
+                        {{1, 0, 0}, {1, 0, 1}, {0, 0, 1}, {0, 1, 0}, {0, 1, 0}},
+                        {{1, 0, -1, 0, 0}, {0, 0, 1, 0, 0}, {0, 0, -1, 0, 1}, {0, 1, 0, 0, 0}, {0, 0, 0, 1, 0}},
+                        {{1, 1, 0, 1, 0}, {0, 1, 1, 0, 1}}};
+const Transform& transform_of(const k::Conv2dShape& s) { return s.stride == 2 ? kF2x3S2 : kF2x3; }
+
+// |G| |g| |G|ᵀ for one 3x3 kernel, ua[alpha·r + c].
+void abs_u(const Transform& t, const float* g, double* ua) {
+  for (int r = 0; r < t.alpha; ++r)
+    for (int c = 0; c < t.alpha; ++c) {
       double s = 0;
       for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b) s += std::fabs(kG[r][a]) * std::fabs(g[3 * a + b]) * std::fabs(kG[c][b]);
-      ua[4 * r + c] = s;
+        for (int b = 0; b < 3; ++b) s += std::fabs(t.g[r][a]) * std::fabs(g[3 * a + b]) * std::fabs(t.g[c][b]);
+      ua[t.alpha * r + c] = s;
     }
 }
 
@@ -60,18 +76,20 @@ struct Case {
 void check(const Case& c, k::ThreadPool* pool) {
   const k::Conv2dShape& s = c.s;
   ASSERT_TRUE(k::conv_winograd_applies(s));
-  const int h = s.h, w = s.w;
-  const size_t hw = size_t(h) * w;
+  const Transform& tf = transform_of(s);
+  const int h = s.h, w = s.w, oh = s.out_h(), ow = s.out_w();
+  const size_t hw = size_t(h) * w, ohw = size_t(oh) * ow;
+  const int al = tf.alpha, planes = al * al;
   auto x = rnd(size_t(s.cin) * hw, 11 + s.cin);
   auto wt = rnd(size_t(s.cout) * s.cin * 9, 12 + s.cout);
   auto b = rnd(s.cout, 13);
-  auto r = rnd(size_t(s.cout) * hw, 14);
+  auto r = rnd(size_t(s.cout) * ohw, 14);
   std::vector<float> packed(k::conv_winograd_weight_floats(s));
   k::pack_conv_weight_winograd(s, wt.data(), packed.data());
   const int threads = pool ? pool->threads() : 1;
   const size_t sn = k::conv2d_winograd_scratch_floats(s, threads);
   std::vector<float> scratch(sn + 64, kCanary);
-  const size_t yn = size_t(s.cout) * hw;
+  const size_t yn = size_t(s.cout) * ohw;
   std::vector<float> y(yn + 64, kCanary), ref(yn);
   const float* bias = c.bias ? b.data() : nullptr;
   const float* res = c.residual ? r.data() : nullptr;
@@ -81,51 +99,52 @@ void check(const Case& c, k::ThreadPool* pool) {
   for (size_t i = yn; i < y.size(); ++i) ASSERT_EQ(y[i], kCanary) << "output overrun";
 
   // Va for every (ci, tile), Ua for every (co, ci).
-  const int th = (h + 1) / 2, tw = (w + 1) / 2;
-  std::vector<double> va(size_t(s.cin) * th * tw * 16), ua(size_t(s.cout) * s.cin * 16);
+  const int th = (oh + 1) / 2, tw = (ow + 1) / 2;
+  std::vector<double> va(size_t(s.cin) * th * tw * planes), ua(size_t(s.cout) * s.cin * planes);
   for (int ci = 0; ci < s.cin; ++ci)
     for (int ty = 0; ty < th; ++ty)
       for (int tx = 0; tx < tw; ++tx) {
-        double d[4][4];
-        for (int i = 0; i < 4; ++i)
-          for (int j = 0; j < 4; ++j) {
-            const int iy = 2 * ty - 1 + i, ix = 2 * tx - 1 + j;
+        double d[5][5];
+        for (int i = 0; i < al; ++i)
+          for (int j = 0; j < al; ++j) {
+            const int iy = tf.step * ty - 1 + i, ix = tf.step * tx - 1 + j;
             d[i][j] = iy >= 0 && iy < h && ix >= 0 && ix < w ? std::fabs(x[ci * hw + size_t(iy) * w + ix]) : 0;
           }
-        double* out = &va[((size_t(ci) * th + ty) * tw + tx) * 16];
-        for (int p = 0; p < 4; ++p)
-          for (int q = 0; q < 4; ++q) {
+        double* out = &va[((size_t(ci) * th + ty) * tw + tx) * planes];
+        for (int p = 0; p < al; ++p)
+          for (int q = 0; q < al; ++q) {
             double sum = 0;
-            for (int i = 0; i < 4; ++i)
-              for (int j = 0; j < 4; ++j) sum += std::fabs(kBt[p][i]) * d[i][j] * std::fabs(kBt[q][j]);
-            out[4 * p + q] = sum;
+            for (int i = 0; i < al; ++i)
+              for (int j = 0; j < al; ++j) sum += std::fabs(tf.bt[p][i]) * d[i][j] * std::fabs(tf.bt[q][j]);
+            out[al * p + q] = sum;
           }
       }
   for (int co = 0; co < s.cout; ++co)
-    for (int ci = 0; ci < s.cin; ++ci) abs_u(&wt[(size_t(co) * s.cin + ci) * 9], &ua[(size_t(co) * s.cin + ci) * 16]);
+    for (int ci = 0; ci < s.cin; ++ci)
+      abs_u(tf, &wt[(size_t(co) * s.cin + ci) * 9], &ua[(size_t(co) * s.cin + ci) * planes]);
 
   const double u = std::ldexp(1.0, -24);
   int bad = 0;
   for (int o = 0; o < s.cout; ++o)
-    for (int oy = 0; oy < h; ++oy)
-      for (int ox = 0; ox < w; ++ox) {
+    for (int oy = 0; oy < oh; ++oy)
+      for (int ox = 0; ox < ow; ++ox) {
         const int ty = oy / 2, tx = ox / 2, a = oy % 2, bb = ox % 2;
         double sum = 0;
-        for (int xi = 0; xi < 16; ++xi) {
-          const double coef = std::fabs(kAt[a][xi / 4]) * std::fabs(kAt[bb][xi % 4]);
+        for (int xi = 0; xi < planes; ++xi) {
+          const double coef = std::fabs(tf.at[a][xi / al]) * std::fabs(tf.at[bb][xi % al]);
           if (coef == 0) continue;
           double m = 0;
           for (int ci = 0; ci < s.cin; ++ci)
-            m += ua[(size_t(o) * s.cin + ci) * 16 + xi] * va[((size_t(ci) * th + ty) * tw + tx) * 16 + xi];
+            m += ua[(size_t(o) * s.cin + ci) * planes + xi] * va[((size_t(ci) * th + ty) * tw + tx) * planes + xi];
           sum += coef * m;
         }
-        const size_t idx = (size_t(o) * h + oy) * w + ox;
+        const size_t idx = (size_t(o) * oh + oy) * ow + ox;
         const double rv = ref[idx], got = y[idx];
         const double tol = 2.0 * (s.cin + 10) * u * sum +
                            2 * u * (std::fabs(rv) + (c.bias ? std::fabs(b[o]) : 0) +
                                     (c.residual ? std::fabs(r[idx]) : 0)) + 1e-30;
         if (!(std::fabs(got - rv) <= tol) && bad++ < 5)
-          ADD_FAILURE() << k::isa_name(k::active_isa()) << " cin" << s.cin << " " << h << "x" << w
+          ADD_FAILURE() << k::isa_name(k::active_isa()) << " stride " << s.stride << " cin" << s.cin << " " << h << "x" << w
                         << " cout" << s.cout << " at [" << o << "][" << oy << "][" << ox << "] got "
                         << got << " ref " << rv << " tol " << tol;
       }
@@ -147,14 +166,29 @@ const Case kCases[] = {
     {{20, 9, 13, 200, 3, 1}, k::Act::LeakyReLU, true, true},    // cout 200: two M passes
     {{5, 6, 7, 3, 3, 1}, k::Act::Sigmoid, true, true},
     {{257, 5, 6, 13, 3, 1}, k::Act::LeakyReLU, true, false},    // three K blocks
+    // Stride 2: output (h − 1)/2 + 1; every h, w mod 4 (the patch's last row / column past the
+    // image or not), a 1x1 and 2x2 input, several tile blocks and K blocks, cout past 192.
+    {{3, 13, 17, 5, 3, 2}, k::Act::LeakyReLU, true, false},
+    {{1, 1, 1, 1, 3, 2}, k::Act::None, true, true},
+    {{2, 2, 2, 3, 3, 2}, k::Act::ReLU, false, true},
+    {{4, 3, 4, 7, 3, 2}, k::Act::LeakyReLU, true, true},
+    {{5, 5, 6, 13, 3, 2}, k::Act::Sigmoid, true, true},
+    {{8, 2, 79, 16, 3, 2}, k::Act::None, true, false},          // 20 tiles in one row
+    {{61, 22, 41, 24, 3, 2}, k::Act::LeakyReLU, true, true},    // 6 x 11 tiles
+    {{130, 30, 40, 26, 3, 2}, k::Act::LeakyReLU, true, true},   // 8 x 10 tiles, cin > 128
+    {{10, 60, 75, 37, 3, 2}, k::Act::LeakyReLU, true, true},    // 15 x 19 tiles: 5 blocks
+    {{20, 17, 26, 200, 3, 2}, k::Act::LeakyReLU, true, true},   // cout 200: two M passes
+    {{257, 9, 11, 13, 3, 2}, k::Act::LeakyReLU, true, false},   // three K blocks
 };
 
 }  // namespace
 
 TEST(Conv2dWinograd, AppliesToThreeByThreeStrideOne) {
   EXPECT_TRUE(k::conv_winograd_applies({4, 8, 8, 4, 3, 1}));
-  EXPECT_FALSE(k::conv_winograd_applies({4, 8, 8, 4, 3, 2}));
+  EXPECT_TRUE(k::conv_winograd_applies({4, 8, 8, 4, 3, 2}));
+  EXPECT_FALSE(k::conv_winograd_applies({4, 8, 8, 4, 3, 3}));
   EXPECT_FALSE(k::conv_winograd_applies({4, 8, 8, 4, 1, 1}));
+  EXPECT_FALSE(k::conv_winograd_applies({4, 8, 8, 4, 1, 2}));
 }
 
 TEST(Conv2dWinograd, WeightTransformIsGgGtInTiles) {
@@ -172,6 +206,30 @@ TEST(Conv2dWinograd, WeightTransformIsGgGtInTiles) {
         for (int i = 0; i < 12; ++i) {
           const int co = 12 * t + i;
           const float want = co == 13 && ci == 1 ? float(gv[xi / 4] * gv[xi % 4]) : 0.0f;
+          EXPECT_EQ(p[((xi * 2 + t) * 2 + ci) * 12 + i], want) << xi << " " << co << " " << ci;
+        }
+}
+
+TEST(Conv2dWinograd, StrideTwoWeightTransformIsGgGtInTiles) {
+  // One kernel with distinct taps g(r, c) = 1 + 3r + c: U = G g Gᵀ with G's rows picking
+  // g0, g0 + g2, g2, g1, g1 along each axis.
+  const k::Conv2dShape s{2, 8, 8, 14, 3, 2};
+  std::vector<float> w(14 * 2 * 9, 0.0f);
+  for (int i = 0; i < 9; ++i) w[(13 * 2 + 1) * 9 + i] = float(1 + i);  // co 13, ci 1
+  ASSERT_EQ(k::conv_winograd_weight_floats(s), size_t(25 * 24 * 2));
+  std::vector<float> p(k::conv_winograd_weight_floats(s), -1);
+  k::pack_conv_weight_winograd(s, w.data(), p.data());
+  const int pick[5][2] = {{0, -1}, {0, 2}, {2, -1}, {1, -1}, {1, -1}};  // taps summed per row of G
+  for (int xi = 0; xi < 25; ++xi)
+    for (int t = 0; t < 2; ++t)
+      for (int ci = 0; ci < 2; ++ci)
+        for (int i = 0; i < 12; ++i) {
+          const int co = 12 * t + i;
+          float want = 0.0f;
+          if (co == 13 && ci == 1)
+            for (int a : pick[xi / 5])
+              for (int bb : pick[xi % 5])
+                if (a >= 0 && bb >= 0) want += float(1 + 3 * a + bb);
           EXPECT_EQ(p[((xi * 2 + t) * 2 + ci) * 12 + i], want) << xi << " " << co << " " << ci;
         }
 }
@@ -194,11 +252,13 @@ TEST(Conv2dWinograd, EveryIsaMatchesReferenceThreaded) {
 TEST(Conv2dWinograd, ResultIsBitIdenticalForAnyThreadCount) {
   // 180 tiles: 2 tile blocks; and 80 tiles: one block whose V the threads transform together
   // (shared), over 2 K blocks.
-  for (const k::Conv2dShape& s : {k::Conv2dShape{140, 23, 29, 50, 3, 1}, k::Conv2dShape{300, 15, 20, 40, 3, 1}}) {
+  // The same tile grids at stride 2.
+  for (const k::Conv2dShape& s : {k::Conv2dShape{140, 23, 29, 50, 3, 1}, k::Conv2dShape{300, 15, 20, 40, 3, 1},
+                                  k::Conv2dShape{140, 45, 57, 50, 3, 2}, k::Conv2dShape{300, 30, 40, 40, 3, 2}}) {
   auto x = rnd(size_t(s.cin) * s.h * s.w, 7), w = rnd(size_t(s.cout) * s.cin * 9, 8), b = rnd(s.cout, 9);
   std::vector<float> packed(k::conv_winograd_weight_floats(s));
   k::pack_conv_weight_winograd(s, w.data(), packed.data());
-  const size_t yn = size_t(s.cout) * s.h * s.w;
+  const size_t yn = size_t(s.cout) * s.out_h() * s.out_w();
   for (k::Isa isa : runnable_isas()) {
     IsaGuard guard(isa);
     std::vector<float> y0(yn), scratch0(k::conv2d_winograd_scratch_floats(s, 1));
@@ -210,7 +270,7 @@ TEST(Conv2dWinograd, ResultIsBitIdenticalForAnyThreadCount) {
       k::conv2d_winograd(s, x.data(), packed.data(), b.data(), nullptr, k::Act::LeakyReLU, 0.1f,
                          y.data(), scratch.data(), &pool);
       EXPECT_EQ(std::memcmp(y.data(), y0.data(), yn * sizeof(float)), 0)
-          << k::isa_name(isa) << " threads " << threads << " cin " << s.cin;
+          << k::isa_name(isa) << " threads " << threads << " cin " << s.cin << " stride " << s.stride;
     }
   }
   }

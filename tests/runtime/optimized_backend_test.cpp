@@ -196,6 +196,50 @@ void compare_all(GraphBuilder (*make)(uint32_t), const char* tag) {
 TEST(OptimizedBackend, AllOpsMatchReferenceEveryIsaAndThreadCount) { compare_all(all_ops, "all_ops"); }
 TEST(OptimizedBackend, NarrowLayersFallBackAndMatch) { compare_all(narrow, "narrow"); }
 
+// 3x3 stride-2 convs: with >= 128 input channels the optimized backend runs them as the
+// stride-2 Winograd (conv_winograd_pays), its 25-plane U converted at create (a file stores
+// none), and never reads weight 0 in place; with 64 it keeps the direct convolution.
+GraphBuilder downsample(uint32_t seed, int cin) {
+  GraphBuilder g(seed);
+  const int x = g.input("x", {cin, 9, 11});
+  const int res = g.input("res", {20, 5, 6});
+  g.mark_output(g.conv2d("down", x, 20, 3, 2, fb::Activation::LeakyReLU, res));
+  return g;
+}
+
+TEST(OptimizedBackend, WideStrideTwoConvsRunAsWinogradAndMatchReference) {
+  for (const int cin : {128, 64}) {
+    GraphBuilder g = downsample(21, cin);
+    g.pack_weights();
+    LoadedImage li = load_image(g.finish());
+    ASSERT_TRUE(li.status.ok()) << li.status.message();
+    const auto* ts = li.model->graph().tensors();
+    const fb::Op& op = *li.model->graph().ops()->Get(0);
+    const fb::Tensor& w0 = *ts->Get(op.weights()->Get(0));
+    const fb::Tensor& bias = *ts->Get(op.weights()->Get(1));
+    const bool wino = cin >= 128;
+    const Outputs ref = run_once(*li.model, g, opts(true, 1));
+    for (k::Isa isa : test::supported_isas()) {
+      test::IsaGuard guard(isa);
+      const std::string what = "cin " + std::to_string(cin) + " " + k::isa_name(isa);
+      std::unique_ptr<Session> s;
+      const Outputs one = run_once(*li.model, g, opts(false, 1), &s);
+      expect_close(one, ref, what);
+      // U: 25 planes of round_up(20, 12) x cin floats; the direct path converts nothing.
+      EXPECT_EQ(s->converted_weight_bytes(), wino ? size_t(25) * 24 * cin * sizeof(float) : 0u) << what;
+      EXPECT_EQ(s->mapped_weight_bytes_read(), wino ? bias.size() : w0.size() + bias.size()) << what;
+      for (int threads : {2, 3})
+        EXPECT_EQ(run_once(*li.model, g, opts(false, threads), &s), one) << what << ", " << threads << " threads";
+      const Outputs direct = run_once(*li.model, g, opts(false, 1, false), &s);
+      expect_close(direct, ref, what + " direct");
+      EXPECT_EQ(s->converted_weight_bytes(), 0u) << what << " direct";
+      if (!wino) {
+        EXPECT_EQ(direct, one) << what << ": the same kernel either way";
+      }
+    }
+  }
+}
+
 TEST(OptimizedBackend, PinnedSpinlessAndDenormalOptionsGiveTheSameResult) {
   GraphBuilder g = all_ops(9);
   g.pack_weights();

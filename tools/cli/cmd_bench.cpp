@@ -227,7 +227,9 @@ int cmd_bench(const std::vector<std::string>& argv) {
   std::printf("model %s  (build %s, isa %s, %d thread(s), %zu cpu(s) in affinity mask)\n", path.c_str(),
               OSMI_BUILD_COMMIT, isa.c_str(), threads, cpus.size());
   if (session->concurrent_branches()) std::printf("the two DarkNets run side by side, one thread each\n");
-  std::printf("3x3 stride-1 convs: %s\n", j["conv3x3"] == "direct" ? "direct (implicit GEMM)" : "Winograd F(2x2, 3x3)");
+  std::printf("3x3 convs: %s\n", j["conv3x3"] == "direct"
+                                    ? "direct (implicit GEMM)"
+                                    : "Winograd F(2x2, 3x3) (stride 1; stride 2 from 128 input channels)");
   std::printf("device %s%s%s\n", device_name(session->device()),
               on_cuda ? (precision == CudaPrecision::kTf32 ? " (tf32)" : " (fp32)") : "",
               device == Device::kAuto ? ("   [" + session->device_note() + "]").c_str() : "");

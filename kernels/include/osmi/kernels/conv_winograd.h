@@ -8,7 +8,14 @@
 // within a small multiple of the direct convolution's (the test derives its bound from Σ|U||V|).
 // Same NCHW layout, padding 1, as conv2d_packed; the result does not depend on the thread count.
 //
-// Weight layout (format::kPackingWinogradF2x3, session-converted): the 16 matrices U_ξ
+// Stride 2 (DarkNet's downsampling convs) by the polyphase transform of
+// winograd_f2x3s2_transforms_impl.h: per 2x2 output tile a 5x5 input patch, 25 products per
+// (co, ci) pair instead of 36 (1.44x fewer FLOPs), all coefficients ±1 (G has 0/1 entries), so
+// its rounding error is that of a few additions more than the direct convolution's. Same
+// driver, 25 GEMMs per K block instead of 16.
+//
+// Weight layout (format::kPackingWinogradF2x3, session-converted; stride 2: 25 planes, made by
+// the session only, never stored in a model file): the 16 matrices U_ξ
 // [cout][cin], each cut into tiles of 12 output channels stored ci-major:
 //   packed[((ξ·tiles + t)·cin + ci)·12 + i] = U_ξ[12t + i][ci], zero rows past cout.
 // U is computed in double from the [cout][cin][3][3] weights and rounded once.
@@ -21,14 +28,19 @@ namespace osmi::kernels {
 
 class ThreadPool;
 
-// The shapes conv2d_winograd runs: 3x3, stride 1 (padding 1).
-inline bool conv_winograd_applies(const Conv2dShape& s) { return s.k == 3 && s.stride == 1; }
+// The shapes conv2d_winograd runs: 3x3, stride 1 or 2 (padding 1).
+inline bool conv_winograd_applies(const Conv2dShape& s) { return s.k == 3 && (s.stride == 1 || s.stride == 2); }
 // The shapes where it beats conv2d_packed (what the runtime picks): with fewer than 16 input
 // channels each of the 16 GEMMs is a K <= 15 micro-kernel call per tile, mostly prologue and
-// epilogue (DarkNet's first conv, 3 -> 32: 0.98x at 1 thread, 0.69x at 2, measured).
-inline bool conv_winograd_pays(const Conv2dShape& s) { return conv_winograd_applies(s) && s.cin >= 16; }
+// epilogue (DarkNet's first conv, 3 -> 32: 0.98x at 1 thread, 0.69x at 2, measured). Stride 2
+// saves 1.44x in FLOPs, not 2.25x, so its short-K overhead weighs more: measured on Zen 3
+// (AVX2), DarkNet's 3x3/2 convs at 480x640, direct / Winograd time, 1 and 2 threads:
+// cin 32 0.90x / 0.88x, 64 1.14x / 1.06x, 128 1.11x / 1.16x, 256 1.32x / 1.16x, 512 1.04x / 1.30x.
+inline bool conv_winograd_pays(const Conv2dShape& s) {
+  return conv_winograd_applies(s) && s.cin >= (s.stride == 2 ? 128 : 16);
+}
 
-size_t conv_winograd_weight_floats(const Conv2dShape& s);  // 16 · round_up(cout, 12) · cin
+size_t conv_winograd_weight_floats(const Conv2dShape& s);  // 16 (stride 2: 25) · round_up(cout, 12) · cin
 // w [cout][cin][3][3]. With a pool the output-channel tiles are packed in parallel (same bits).
 void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* packed,
                                ThreadPool* pool = nullptr);
@@ -38,7 +50,7 @@ void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* til
 
 // Whether packed_u holds, bit for bit, what the packers above write for output channel co and
 // input channel ci of the weights (tiles12 = conv2d_packed's layout, else [cout][cin][3][3]):
-// the 16 U entries of that pair, checked where a model file brings U pre-packed (the runtime
+// the 16 (25) U entries of that pair, checked where a model file brings U pre-packed (the runtime
 // samples pairs, so a U from another layout or transform is refused without redoing it all).
 bool conv_winograd_u_matches(const Conv2dShape& s, const float* w, bool tiles12, const float* packed_u,
                              int co, int ci);
