@@ -15,6 +15,18 @@ namespace {
 
 constexpr int kWinoPanel = 16;
 
+// Tiles [t0, t0 + nt) of a grid tw tiles wide, row by row: f(ty, txa, n) for the n tiles from
+// tile column txa of tile row ty.
+template <class F>
+inline void for_each_tile_row(int t0, int nt, int tw, F&& f) {
+  const int ty0 = t0 / tw, ty1 = (t0 + nt - 1) / tw;
+  for (int ty = ty0; ty <= ty1; ++ty) {
+    const int txa = ty == ty0 ? t0 - ty * tw : 0;
+    const int txb = ty == ty1 ? t0 + nt - ty * tw : tw;  // exclusive
+    f(ty, txa, txb - txa);
+  }
+}
+
 // One input row's samples at the tile columns' odd and even positions, for tile columns
 // j = 0..n of a segment starting at tile column txa: po[j] = x(2(txa+j) − 1), pe[j] = x(2(txa+j)),
 // 0 outside [0, w) or for a row outside the image (row == nullptr).
@@ -77,13 +89,9 @@ void wino_input_impl(const WinoInput& a) {
     O[i] = a.work + (8 + 2 * i) * kLen;
     E[i] = a.work + (9 + 2 * i) * kLen;
   }
-  const int ty0 = a.t0 / tw, ty1 = (a.t0 + a.nt - 1) / tw;
   for (int cl = a.cl0; cl < a.cl1; ++cl) {
     const float* xc = a.x + static_cast<size_t>(a.ci0 + cl) * h * w;
-    for (int ty = ty0; ty <= ty1; ++ty) {
-      const int txa = ty == ty0 ? a.t0 - ty * tw : 0;
-      const int txb = ty == ty1 ? a.t0 + a.nt - ty * tw : tw;  // exclusive
-      const int n = txb - txa;
+    for_each_tile_row(a.t0, a.nt, tw, [&](int ty, int txa, int n) {
       for (int r = 0; r < 4; ++r) {
         const int iy = 2 * ty - 1 + r;
         split_row(iy >= 0 && iy < h ? xc + static_cast<size_t>(iy) * w : nullptr, w, txa, n, po[r], pe[r]);
@@ -118,7 +126,7 @@ void wino_input_impl(const WinoInput& a) {
           column_part(O[i] + k0, E[i] + k0, dst + (4 * i) * xi_stride, xi_stride, len);
         k0 += len;
       }
-    }
+    });
     if (a.nt % kWinoPanel) {
       const int q = a.nt / kWinoPanel, l = a.nt % kWinoPanel;
       for (int xi = 0; xi < 16; ++xi)
@@ -139,54 +147,61 @@ inline void epilogue_row(const float* __restrict src, float b, float slope, cons
   }
 }
 
-template <Act A>
+// Aᵀ M A of stride 1 for one tile: M[ξ] at q[ξ·ms + k]; the tile's two output rows into
+// row0/row1 at 2k, 2k + 1.
+struct F2x3OutputTile {
+  static void apply(const float* __restrict q, size_t ms, int k, float* __restrict row0, float* __restrict row1) {
+    // S0c = M0c + M1c + M2c, S1c = M1c − M2c − M3c; y[r][0] = Sr0 + Sr1 + Sr2, y[r][1] = Sr1 − Sr2 − Sr3.
+    float s0[4], s1[4];
+    for (int c = 0; c < 4; ++c) {
+      const float m0 = q[(0 + c) * ms + k], m1 = q[(4 + c) * ms + k];
+      const float m2 = q[(8 + c) * ms + k], m3 = q[(12 + c) * ms + k];
+      s0[c] = m0 + m1 + m2;
+      s1[c] = m1 - m2 - m3;
+    }
+    row0[2 * k] = s0[0] + s0[1] + s0[2];
+    row0[2 * k + 1] = s0[1] - s0[2] - s0[3];
+    row1[2 * k] = s1[0] + s1[1] + s1[2];
+    row1[2 * k + 1] = s1[1] - s1[2] - s1[3];
+  }
+};
+
+// The output transform's walk over channels and tile rows, the per-tile Aᵀ M A from Tile
+// (F2x3OutputTile, or stride 2's), then bias, activation and residual along whole output rows.
+template <Act A, class Tile>
 void wino_output_act(const WinoOutput& a) {
   const int h = a.h, w = a.w, tw = a.tw;
   const size_t hw = static_cast<size_t>(h) * w;
   const size_t ms = a.ms;
-  const int ty0 = a.t0 / tw, ty1 = (a.t0 + a.nt - 1) / tw;
   float row0[2 * kWinoMaxTb], row1[2 * kWinoMaxTb];
   for (int co = a.co0; co < a.co1; ++co) {
     const float* mc = a.m + static_cast<size_t>(co - a.m_co0) * a.tb;
     const float b = a.bias ? a.bias[co] : 0.0f;
     float* yc = a.y + co * hw;
     const float* rc = a.res ? a.res + co * hw : nullptr;
-    for (int ty = ty0; ty <= ty1; ++ty) {
-      const int txa = ty == ty0 ? a.t0 - ty * tw : 0;
-      const int txb = ty == ty1 ? a.t0 + a.nt - ty * tw : tw;
-      const int n = txb - txa;
+    for_each_tile_row(a.t0, a.nt, tw, [&](int ty, int txa, int n) {
       const float* __restrict q = mc + (ty * tw + txa - a.t0);
-      // S0c = M0c + M1c + M2c, S1c = M1c − M2c − M3c; y[r][0] = Sr0 + Sr1 + Sr2, y[r][1] = Sr1 − Sr2 − Sr3.
-      for (int k = 0; k < n; ++k) {
-        float s0[4], s1[4];
-        for (int c = 0; c < 4; ++c) {
-          const float m0 = q[(0 + c) * ms + k], m1 = q[(4 + c) * ms + k];
-          const float m2 = q[(8 + c) * ms + k], m3 = q[(12 + c) * ms + k];
-          s0[c] = m0 + m1 + m2;
-          s1[c] = m1 - m2 - m3;
-        }
-        row0[2 * k] = s0[0] + s0[1] + s0[2];
-        row0[2 * k + 1] = s0[1] - s0[2] - s0[3];
-        row1[2 * k] = s1[0] + s1[1] + s1[2];
-        row1[2 * k + 1] = s1[1] - s1[2] - s1[3];
-      }
-      const int xa = 2 * txa, cnt = std::min(2 * txb, w) - xa;
+      for (int k = 0; k < n; ++k) Tile::apply(q, ms, k, row0, row1);
+      const int xa = 2 * txa, cnt = std::min(2 * (txa + n), w) - xa;
       for (int r = 0; r < 2 && 2 * ty + r < h; ++r) {
         const size_t off = static_cast<size_t>(2 * ty + r) * w + xa;
         epilogue_row<A>(r ? row1 : row0, b, a.slope, rc ? rc + off : nullptr, yc + off, cnt);
       }
-    }
+    });
   }
 }
 
-void wino_output_impl(const WinoOutput& a) {
+template <class Tile>
+void wino_output_for(const WinoOutput& a) {
   switch (a.act) {
-    case Act::None: wino_output_act<Act::None>(a); break;
-    case Act::ReLU: wino_output_act<Act::ReLU>(a); break;
-    case Act::LeakyReLU: wino_output_act<Act::LeakyReLU>(a); break;
-    case Act::Sigmoid: wino_output_act<Act::Sigmoid>(a); break;
+    case Act::None: wino_output_act<Act::None, Tile>(a); break;
+    case Act::ReLU: wino_output_act<Act::ReLU, Tile>(a); break;
+    case Act::LeakyReLU: wino_output_act<Act::LeakyReLU, Tile>(a); break;
+    case Act::Sigmoid: wino_output_act<Act::Sigmoid, Tile>(a); break;
   }
 }
+
+void wino_output_impl(const WinoOutput& a) { wino_output_for<F2x3OutputTile>(a); }
 
 }  // namespace
 }  // namespace osmi::kernels::detail

@@ -15,8 +15,7 @@
 #include <algorithm>
 #include <cstring>
 
-#include "activation.h"
-#include "winograd_f2x3_transforms.h"
+#include "winograd_f2x3_transforms_impl.h"  // wino_output_for, the shared output walk
 
 namespace osmi::kernels::detail {
 namespace {
@@ -92,13 +91,9 @@ void wino_s2_input_impl(const WinoInput& a) {
     t2[f] = a.work + (24 + f) * kLen;
   }
   float* const* trow[5] = {t0, r[2], t2, r[1], r[3]};
-  const int ty0 = a.t0 / tw, ty1 = (a.t0 + a.nt - 1) / tw;
   for (int cl = a.cl0; cl < a.cl1; ++cl) {
     const float* xc = a.x + static_cast<size_t>(a.ci0 + cl) * h * w;
-    for (int ty = ty0; ty <= ty1; ++ty) {
-      const int txa = ty == ty0 ? a.t0 - ty * tw : 0;
-      const int txb = ty == ty1 ? a.t0 + a.nt - ty * tw : tw;  // exclusive
-      const int n = txb - txa;
+    for_each_tile_row(a.t0, a.nt, tw, [&](int ty, int txa, int n) {
       for (int i = 0; i < 5; ++i) {
         const int iy = 4 * ty - 1 + i;
         split_row4(iy >= 0 && iy < h ? xc + static_cast<size_t>(iy) * w : nullptr, w, txa, n, r[i]);
@@ -120,7 +115,7 @@ void wino_s2_input_impl(const WinoInput& a) {
         for (int i = 0; i < 5; ++i) s2_column_part(trow[i], dst + (5 * i) * xi_stride, xi_stride, k0, len);
         k0 += len;
       }
-    }
+    });
     if (a.nt % kS2Panel) {
       const int q = a.nt / kS2Panel, l = a.nt % kS2Panel;
       for (int xi = 0; xi < 25; ++xi)
@@ -130,55 +125,25 @@ void wino_s2_input_impl(const WinoInput& a) {
   }
 }
 
-// WinoOutput for stride 2 (h, w: the output's size): y = Aᵀ M A with Aᵀ = [1 1 0 1 0; 0 1 1 0 1],
-// then bias, activation, residual (epilogue_row, shared with stride 1).
-template <Act A>
-void wino_s2_output_act(const WinoOutput& a) {
-  const int h = a.h, w = a.w, tw = a.tw;
-  const size_t hw = static_cast<size_t>(h) * w;
-  const size_t ms = a.ms;
-  const int ty0 = a.t0 / tw, ty1 = (a.t0 + a.nt - 1) / tw;
-  float row0[2 * kWinoMaxTb], row1[2 * kWinoMaxTb];
-  for (int co = a.co0; co < a.co1; ++co) {
-    const float* mc = a.m + static_cast<size_t>(co - a.m_co0) * a.tb;
-    const float b = a.bias ? a.bias[co] : 0.0f;
-    float* yc = a.y + co * hw;
-    const float* rc = a.res ? a.res + co * hw : nullptr;
-    for (int ty = ty0; ty <= ty1; ++ty) {
-      const int txa = ty == ty0 ? a.t0 - ty * tw : 0;
-      const int txb = ty == ty1 ? a.t0 + a.nt - ty * tw : tw;
-      const int n = txb - txa;
-      const float* __restrict q = mc + (ty * tw + txa - a.t0);
-      for (int k = 0; k < n; ++k) {
-        float s0[5], s1[5];
-        for (int c = 0; c < 5; ++c) {
-          const float m0 = q[(0 + c) * ms + k], m1 = q[(5 + c) * ms + k], m2 = q[(10 + c) * ms + k];
-          const float m3 = q[(15 + c) * ms + k], m4 = q[(20 + c) * ms + k];
-          s0[c] = m0 + m1 + m3;
-          s1[c] = m1 + m2 + m4;
-        }
-        row0[2 * k] = s0[0] + s0[1] + s0[3];
-        row0[2 * k + 1] = s0[1] + s0[2] + s0[4];
-        row1[2 * k] = s1[0] + s1[1] + s1[3];
-        row1[2 * k + 1] = s1[1] + s1[2] + s1[4];
-      }
-      const int xa = 2 * txa, cnt = std::min(2 * txb, w) - xa;
-      for (int r = 0; r < 2 && 2 * ty + r < h; ++r) {
-        const size_t off = static_cast<size_t>(2 * ty + r) * w + xa;
-        epilogue_row<A>(r ? row1 : row0, b, a.slope, rc ? rc + off : nullptr, yc + off, cnt);
-      }
+// WinoOutput for stride 2 (h, w: the output's size): y = Aᵀ M A with Aᵀ = [1 1 0 1 0; 0 1 1 0 1]
+// per tile, in the stride-1 output transform's walk (wino_output_for).
+struct F2x3S2OutputTile {
+  static void apply(const float* __restrict q, size_t ms, int k, float* __restrict row0, float* __restrict row1) {
+    float s0[5], s1[5];
+    for (int c = 0; c < 5; ++c) {
+      const float m0 = q[(0 + c) * ms + k], m1 = q[(5 + c) * ms + k], m2 = q[(10 + c) * ms + k];
+      const float m3 = q[(15 + c) * ms + k], m4 = q[(20 + c) * ms + k];
+      s0[c] = m0 + m1 + m3;
+      s1[c] = m1 + m2 + m4;
     }
+    row0[2 * k] = s0[0] + s0[1] + s0[3];
+    row0[2 * k + 1] = s0[1] + s0[2] + s0[4];
+    row1[2 * k] = s1[0] + s1[1] + s1[3];
+    row1[2 * k + 1] = s1[1] + s1[2] + s1[4];
   }
-}
+};
 
-void wino_s2_output_impl(const WinoOutput& a) {
-  switch (a.act) {
-    case Act::None: wino_s2_output_act<Act::None>(a); break;
-    case Act::ReLU: wino_s2_output_act<Act::ReLU>(a); break;
-    case Act::LeakyReLU: wino_s2_output_act<Act::LeakyReLU>(a); break;
-    case Act::Sigmoid: wino_s2_output_act<Act::Sigmoid>(a); break;
-  }
-}
+void wino_s2_output_impl(const WinoOutput& a) { wino_output_for<F2x3S2OutputTile>(a); }
 
 }  // namespace
 }  // namespace osmi::kernels::detail

@@ -196,6 +196,12 @@ void compare_all(GraphBuilder (*make)(uint32_t), const char* tag) {
 TEST(OptimizedBackend, AllOpsMatchReferenceEveryIsaAndThreadCount) { compare_all(all_ops, "all_ops"); }
 TEST(OptimizedBackend, NarrowLayersFallBackAndMatch) { compare_all(narrow, "narrow"); }
 
+// Weight slot `slot` of the model's first op, as the file holds it.
+const fb::Tensor& first_op_weight(const Model& m, int slot) {
+  const fb::Op& op = *m.graph().ops()->Get(0);
+  return *m.graph().tensors()->Get(op.weights()->Get(slot));
+}
+
 // 3x3 stride-2 convs: with >= 128 input channels the optimized backend runs them as the
 // stride-2 Winograd (conv_winograd_pays), its 25-plane U converted at create (a file stores
 // none), and never reads weight 0 in place; with 64 it keeps the direct convolution.
@@ -213,10 +219,8 @@ TEST(OptimizedBackend, WideStrideTwoConvsRunAsWinogradAndMatchReference) {
     g.pack_weights();
     LoadedImage li = load_image(g.finish());
     ASSERT_TRUE(li.status.ok()) << li.status.message();
-    const auto* ts = li.model->graph().tensors();
-    const fb::Op& op = *li.model->graph().ops()->Get(0);
-    const fb::Tensor& w0 = *ts->Get(op.weights()->Get(0));
-    const fb::Tensor& bias = *ts->Get(op.weights()->Get(1));
+    const fb::Tensor& w0 = first_op_weight(*li.model, 0);
+    const fb::Tensor& bias = first_op_weight(*li.model, 1);
     const bool wino = cin >= 128;
     const Outputs ref = run_once(*li.model, g, opts(true, 1));
     for (k::Isa isa : test::supported_isas()) {
@@ -540,11 +544,9 @@ TEST(OptimizedBackend, LocksAndPrefaultsOnlyTheMappedWeightsItsRunsRead) {
     const int u = g.add_winograd_u("conv");
     LoadedImage li = load_image(g.finish());
     ASSERT_TRUE(li.status.ok()) << li.status.message();
-    const auto* ts = li.model->graph().tensors();
-    const fb::Op& op = *li.model->graph().ops()->Get(0);
-    const fb::Tensor& w0 = *ts->Get(op.weights()->Get(0));
-    const fb::Tensor& bias = *ts->Get(op.weights()->Get(1));
-    const fb::Tensor& ut = *ts->Get(u);
+    const fb::Tensor& w0 = first_op_weight(*li.model, 0);
+    const fb::Tensor& bias = first_op_weight(*li.model, 1);
+    const fb::Tensor& ut = *li.model->graph().tensors()->Get(u);
     ASSERT_LT(w0.offset(), bias.offset());
     ASSERT_LT(bias.offset(), ut.offset());
     const std::string what = packed ? "packed file" : "row-major file";
