@@ -13,9 +13,10 @@ constexpr const char* kUsage =
     "[--darknet-seg D.weights] [--sequential-plan] [--winograd-weights] -o M.osmi\n"
     "       osmi-convert --plan-only (--config C.json | --weights W.safetensors) [--sequential-plan]\n"
     "                    [--winograd-weights]\n"
-    "  --winograd-weights  also store the Winograd transform of every 3x3 stride-1 conv the CPU\n"
-    "                      runtime runs as Winograd (16/9 of those weights, +1.14 GB for the paper\n"
-    "                      config), so a Session maps it instead of converting it at create\n";
+    "  --winograd-weights  also store the Winograd transform of every 3x3 conv the CPU runtime\n"
+    "                      runs as Winograd (16/9 of those weights at stride 1, 25/9 at stride 2:\n"
+    "                      +1.28 GB for the paper config), so a Session maps it instead of\n"
+    "                      converting it at create\n";
 
 int fail(const std::string& message) {
   std::fprintf(stderr, "osmi-convert: %s\n", message.c_str());

@@ -95,15 +95,15 @@ Status add_winograd_weights(graph::Graph* g, int* added) {
       continue;
     const graph::Tensor& w = g->tensors[op.weights[0]];
     const kernels::Conv2dShape cs = conv_shape(*g, op);
-    // The format's WinogradF2x3 is the stride-1 transform; a session makes stride 2's itself.
-    if (cs.stride != 1 || !kernels::conv_winograd_pays(cs)) continue;
+    if (!kernels::conv_winograd_pays(cs)) continue;
     if (w.packing != format::kPackingRowMajor)
       return Status(StatusCode::kInternal, "winograd: weight '" + w.name + "' is already packed");
     graph::Tensor u;
     u.name = w.name + ".winograd_u";
     u.kind = graph::TensorKind::Weight;
-    u.shape = {w.shape[0], w.shape[1], 4, 4};
-    u.packing = format::kPackingWinogradF2x3;
+    const int64_t patch = cs.stride == 2 ? 5 : 4;  // the transform's U per channel pair
+    u.shape = {w.shape[0], w.shape[1], patch, patch};
+    u.packing = format::winograd_packing_for_stride(cs.stride);
     if (!w.data.empty()) {
       if (static_cast<int64_t>(w.data.size()) != w.numel())
         return Status(StatusCode::kInternal, "winograd: weight '" + w.name + "' has no data");

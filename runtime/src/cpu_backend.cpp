@@ -187,8 +187,7 @@ struct Floats {
 // when the file has them (osmi-convert --winograd-weights, used in place), else converted here
 // from its first. kUnread: a weight the bound kernel does not read (a Conv2d's weight 0 when its
 // stored U is read; its U when the conv runs another kernel), so it is neither converted nor viewed.
-// kWinogradS2: the stride-2 transform's 25 planes (25/9 of the weight), always converted here: a
-// model file stores U for stride 1 only.
+// kWinogradS2: the stride-2 transform's 25 planes (25/9 of the weight), the same way.
 enum class Layout { kPlain, kGemm, kConv, kWinograd, kWinogradS2, kUnread };
 
 class CpuBackend final : public Backend {
@@ -304,14 +303,12 @@ class CpuBackend final : public Backend {
   Floats extra_[3];
 };
 
-// No tensor of a loaded file has this packing (graph_check admits the format's ids only).
-constexpr uint32_t kNoFilePacking = 0xffffffffu;
 uint32_t packing_of(Layout l) {
   switch (l) {
     case Layout::kGemm: return format::kPackingGemmPanel16;
     case Layout::kConv: return format::kPackingConvRowTile12;
     case Layout::kWinograd: return format::kPackingWinogradF2x3;
-    case Layout::kWinogradS2: return kNoFilePacking;
+    case Layout::kWinogradS2: return format::kPackingWinogradF2x3S2;
     case Layout::kPlain:
     case Layout::kUnread: break;
   }
@@ -391,8 +388,7 @@ k::Conv2dShape conv_shape(const Model& m, const fb::Op& op) {
 CpuBackend::ConvWeight CpuBackend::conv_weight(const fb::Op& op) const {
   const k::Conv2dShape s = conv_shape(*model_, op);
   if (!runs_winograd(s)) return {0, Layout::kConv};
-  if (s.stride == 2) return {0, Layout::kWinogradS2};  // check_conv admits a stored U at stride 1 only
-  return {op.weights()->size() == 3 ? 2 : 0, Layout::kWinograd};
+  return {op.weights()->size() == 3 ? 2 : 0, s.stride == 2 ? Layout::kWinogradS2 : Layout::kWinograd};
 }
 
 // Which ops run on packed kernels in optimized mode.

@@ -46,7 +46,7 @@ Status check_tensor(const fb::Tensor& t, uint64_t data_size, const fb::MemoryPla
   uint64_t bytes = static_cast<uint64_t>(elements) * esize;  // < 2^34, no overflow
   if (t.kind() == fb::TensorKind::Weight && t.packing() != format::kPackingRowMajor) {
     if (t.packing() != format::kPackingGemmPanel16 && t.packing() != format::kPackingConvRowTile12 &&
-        t.packing() != format::kPackingWinogradF2x3) {
+        !format::is_winograd_packing(t.packing())) {
       return invalid(n + " uses weight packing " + std::to_string(t.packing()) +
                      ", which this runtime does not support");
     }
@@ -54,7 +54,8 @@ Status check_tensor(const fb::Tensor& t, uint64_t data_size, const fb::MemoryPla
       return invalid(n + " has packing " + std::to_string(t.packing()) + " (" +
                      packing_name(t.packing()) + "), which needs a shape of rank " +
                      (t.packing() == format::kPackingConvRowTile12   ? "4"
-                      : t.packing() == format::kPackingWinogradF2x3 ? "4 ending 4x4"
+                      : t.packing() == format::kPackingWinogradF2x3   ? "4 ending 4x4"
+                      : t.packing() == format::kPackingWinogradF2x3S2 ? "4 ending 5x5"
                                                                      : ">= 2") +
                      " and a packed size below 2^62 bytes; its shape is " +
                      shape_text(shape_of(t)));
@@ -224,6 +225,7 @@ const char* packing_name(uint32_t packing) {
     case format::kPackingGemmPanel16: return "GemmPanel16";
     case format::kPackingConvRowTile12: return "ConvRowTile12";
     case format::kPackingWinogradF2x3: return "WinogradF2x3";
+    case format::kPackingWinogradF2x3S2: return "WinogradF2x3S2";
     default: return "unknown";
   }
 }
@@ -233,6 +235,7 @@ bool packed_weight_bytes(uint32_t packing, const std::vector<int64_t>& shape, ui
   if (packing == format::kPackingGemmPanel16 && shape.size() >= 2) tile = 16;
   if (packing == format::kPackingConvRowTile12 && shape.size() == 4) tile = 12;
   if (packing == format::kPackingWinogradF2x3 && shape.size() == 4 && shape[2] == 4 && shape[3] == 4) tile = 12;
+  if (packing == format::kPackingWinogradF2x3S2 && shape.size() == 4 && shape[2] == 5 && shape[3] == 5) tile = 12;
   if (packing == format::kPackingRowMajor) tile = 1;
   if (tile == 0 || shape.empty()) return false;
   uint64_t per_row = 1;

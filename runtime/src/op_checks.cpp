@@ -203,8 +203,9 @@ Status check_packings(const OpChecker& c) {
   for (size_t i = 0; i < c.n_w(); ++i) {
     const uint32_t p = c.packing(c.w(i));
     if (p == format::kPackingRowMajor) continue;
-    // A Conv2d's optional third weight is its Winograd U (check_conv checks its shape).
-    if (conv && i == 2 && p == format::kPackingWinogradF2x3) continue;
+    // A Conv2d's optional third weight is its Winograd U (check_conv checks its packing and
+    // shape against the stride).
+    if (conv && i == 2 && format::is_winograd_packing(p)) continue;
     bool ok = false;
     for (size_t s : slots) ok = ok || (s == i && p == packed_id);
     if (!ok) {
@@ -212,7 +213,7 @@ Status check_packings(const OpChecker& c) {
                     std::to_string(p) + " (" + packing_name(p) + "), but this op reads it as " +
                     (std::find(slots.begin(), slots.end(), i) != slots.end()
                          ? std::string(packing_name(packed_id)) + " or RowMajor"
-                     : conv && i == 2 ? std::string("WinogradF2x3")
+                     : conv && i == 2 ? std::string("WinogradF2x3 or WinogradF2x3S2")
                                       : std::string("RowMajor")));
     }
   }
@@ -238,17 +239,19 @@ Status check_conv(const OpChecker& c, const fb::Conv2dOptions& o) {
   OSMI_RETURN_IF_ERROR(c.expect_w(0, {cout, x[0], k, k}));
   OSMI_RETURN_IF_ERROR(c.expect_w(1, {cout}));
   if (c.n_w() == 3) {
-    if (k != 3 || s != 1) {
+    const uint32_t want = k == 3 ? format::winograd_packing_for_stride(static_cast<int>(s)) : 0;
+    if (want == 0) {
       return c.fail("has a Winograd weight (weight 2 " + c.name(c.w(2)) + ") but is a " +
                     std::to_string(k) + "x" + std::to_string(k) + " stride-" + std::to_string(s) +
-                    " conv; Winograd F(2x2, 3x3) needs 3x3 stride 1");
+                    " conv; Winograd F(2x2, 3x3) needs 3x3 stride 1 or 2");
     }
-    if (c.packing(c.w(2)) != format::kPackingWinogradF2x3) {
+    if (c.packing(c.w(2)) != want) {
       return c.fail("weight 2 " + c.name(c.w(2)) + " has packing " + std::to_string(c.packing(c.w(2))) +
-                    " (" + packing_name(c.packing(c.w(2))) + "); a Conv2d's third weight must be "
-                    "WinogradF2x3");
+                    " (" + packing_name(c.packing(c.w(2))) + "); the third weight of a stride-" +
+                    std::to_string(s) + " Conv2d must be " + packing_name(want));
     }
-    OSMI_RETURN_IF_ERROR(c.expect_w(2, {cout, x[0], 4, 4}));
+    const int64_t a = s == 1 ? 4 : 5;  // the transform's patch
+    OSMI_RETURN_IF_ERROR(c.expect_w(2, {cout, x[0], a, a}));
   }
   const int64_t ho = (x[1] + 2 * (k / 2) - k) / s + 1, wo = (x[2] + 2 * (k / 2) - k) / s + 1;
   if (x[1] + 2 * (k / 2) < k || x[2] + 2 * (k / 2) < k) return c.fail("input is smaller than the kernel");

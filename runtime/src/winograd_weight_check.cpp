@@ -25,7 +25,9 @@ Status check_winograd_weights(const fb::Model& m, const unsigned char* data) {
     const fb::Tensor& w = *tensors.Get(op.weights()->Get(0));
     const fb::Tensor& u = *tensors.Get(op.weights()->Get(2));
     const int cout = static_cast<int>(w.shape()->Get(0)), cin = static_cast<int>(w.shape()->Get(1));
-    const kernels::Conv2dShape cs{cin, 1, 1, cout, 3, 1};
+    // check_conv matched the U's packing to the op's stride before this runs.
+    const int stride = u.packing() == format::kPackingWinogradF2x3S2 ? 2 : 1;
+    const kernels::Conv2dShape cs{cin, 1, 1, cout, 3, stride};
     const bool tiles12 = w.packing() == format::kPackingConvRowTile12;
     const float* wp = reinterpret_cast<const float*>(data + w.offset());
     const float* up = reinterpret_cast<const float*>(data + u.offset());

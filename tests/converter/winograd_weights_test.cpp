@@ -37,12 +37,11 @@ TEST(WinogradWeights, StoredExactlyWhereTheRuntimeRunsWinograd) {
   int added = 0;
   ASSERT_TRUE(add_winograd_weights(&g, &added).ok());
   ASSERT_TRUE(pack_weights(&g).ok());
-  int want = 0, stride2 = 0, thin = 0;
+  int want = 0, stride2 = 0, thin = 0, wide_stride2 = 0;
   for (const graph::Op& op : g.ops) {
     if (!std::holds_alternative<graph::Conv2dOpts>(op.options)) continue;
     const kernels::Conv2dShape s = conv_shape(g, op);
-    // Stride 2 runs as Winograd too where it pays, but its transform is made by the session.
-    if (s.stride != 1 || !kernels::conv_winograd_pays(s)) {
+    if (!kernels::conv_winograd_pays(s)) {
       EXPECT_EQ(op.weights.size(), 2u) << op.name;
       stride2 += s.stride != 1;
       thin += s.k == 3 && s.stride == 1 && s.cin < 16;
@@ -53,19 +52,26 @@ TEST(WinogradWeights, StoredExactlyWhereTheRuntimeRunsWinograd) {
     const graph::Tensor& u = g.tensors[op.weights[2]];
     EXPECT_EQ(u.name, g.tensors[op.weights[0]].name + ".winograd_u");
     EXPECT_EQ(u.kind, graph::TensorKind::Weight);
-    EXPECT_EQ(u.shape, (std::vector<int64_t>{s.cout, s.cin, 4, 4})) << op.name;
-    EXPECT_EQ(u.packing, format::kPackingWinogradF2x3) << op.name;
+    const int64_t patch = s.stride == 2 ? 5 : 4;
+    EXPECT_EQ(u.shape, (std::vector<int64_t>{s.cout, s.cin, patch, patch})) << op.name;
+    EXPECT_EQ(u.packing, s.stride == 2 ? format::kPackingWinogradF2x3S2 : format::kPackingWinogradF2x3) << op.name;
+    wide_stride2 += s.stride == 2;
     EXPECT_EQ(u.stored_floats(), kernels::conv_winograd_weight_floats(s)) << op.name;
     EXPECT_EQ(g.tensors[op.weights[0]].packing, format::kPackingConvRowTile12) << op.name;
   }
   EXPECT_EQ(added, want);
   EXPECT_EQ(g.tensors.size(), tensors_before + static_cast<size_t>(want));
   EXPECT_GE(want, 8);     // the tiny DarkNets' and fusions' deeper 3x3 convs
-  EXPECT_GE(stride2, 8);  // the down-sampling convs keep two weights
+  EXPECT_GE(stride2, 8);  // the narrow down-sampling convs keep two weights
   EXPECT_GE(thin, 1);     // and so do 3x3 convs on fewer than 16 channels (direct is faster)
 }
 
+// Stride 1 on 17 input channels, and stride 2 on 130 (>= 128: where it pays), each with
+// cout 26: not a multiple of 12, so the last tile has zero rows.
 TEST(WinogradWeights, DataIsTheKernelsTransformBitForBit) {
+  for (const int stride : {1, 2}) {
+  const int cin = stride == 2 ? 130 : 17, h = stride == 2 ? 11 : 6, wd = stride == 2 ? 9 : 5;
+  const kernels::Conv2dShape cs{cin, h, wd, 26, 3, stride};
   graph::Graph g;
   g.has_weight_data = true;
   auto add = [&](std::string n, graph::TensorKind k, std::vector<int64_t> s, uint32_t seed) {
@@ -74,17 +80,17 @@ TEST(WinogradWeights, DataIsTheKernelsTransformBitForBit) {
     g.tensors.push_back(std::move(t));
     return static_cast<int>(g.tensors.size()) - 1;
   };
-  // cout 26: not a multiple of 12, so the last tile has zero rows.
-  const int x = add("x", graph::TensorKind::Input, {17, 6, 5}, 0);
-  const int w = add("conv.weight", graph::TensorKind::Weight, {26, 17, 3, 3}, 1);
+  const int x = add("x", graph::TensorKind::Input, {cin, h, wd}, 0);
+  const int w = add("conv.weight", graph::TensorKind::Weight, {26, cin, 3, 3}, 1);
   const int b = add("conv.bias", graph::TensorKind::Weight, {26}, 2);
-  const int y = add("conv", graph::TensorKind::Output, {26, 6, 5}, 0);
-  g.ops.push_back({"conv", graph::Conv2dOpts{}, {x}, {y}, {w, b}, -1, graph::Stage::Other});
+  const int y = add("conv", graph::TensorKind::Output, {26, cs.out_h(), cs.out_w()}, 0);
+  graph::Conv2dOpts o;
+  o.stride = stride;
+  g.ops.push_back({"conv", o, {x}, {y}, {w, b}, -1, graph::Stage::Other});
   const std::vector<float> raw = g.tensors[w].data;
   int added = 0;
   ASSERT_TRUE(add_winograd_weights(&g, &added).ok());
-  ASSERT_EQ(added, 1);
-  const kernels::Conv2dShape cs{17, 6, 5, 26, 3, 1};
+  ASSERT_EQ(added, 1) << "stride " << stride;
   std::vector<float> want(kernels::conv_winograd_weight_floats(cs), -1.0f);
   kernels::pack_conv_weight_winograd(cs, raw.data(), want.data());
   const graph::Tensor& u = g.tensors[g.ops[0].weights[2]];
@@ -93,18 +99,19 @@ TEST(WinogradWeights, DataIsTheKernelsTransformBitForBit) {
   // What the runtime's load check samples holds for every pair, from either weight layout.
   ASSERT_TRUE(pack_weights(&g).ok());
   for (int co = 0; co < 26; ++co)
-    for (int ci = 0; ci < 17; ++ci) {
+    for (int ci = 0; ci < cin; ++ci) {
       EXPECT_TRUE(kernels::conv_winograd_u_matches(cs, raw.data(), false, u.data.data(), co, ci));
       EXPECT_TRUE(kernels::conv_winograd_u_matches(cs, g.tensors[w].data.data(), true, u.data.data(), co, ci));
     }
   std::vector<float> bad = u.data;
-  bad[5 * (3 * 17 * 12) + (1 * 17 + 4) * 12 + 2] += 1e-3f;  // plane ξ = 5, tile 1, ci 4, row 2
+  bad[5 * (3 * cin * 12) + (1 * cin + 4) * 12 + 2] += 1e-3f;  // plane ξ = 5, tile 1, ci 4, row 2
   EXPECT_FALSE(kernels::conv_winograd_u_matches(cs, raw.data(), false, bad.data(), 14, 4));
   EXPECT_TRUE(kernels::conv_winograd_u_matches(cs, raw.data(), false, bad.data(), 14, 5));
   EXPECT_FALSE(kernels::conv_winograd_u_matches(cs, raw.data(), false, u.data.data(), 26, 0));  // out of range
   // A second pass adds nothing: every Winograd conv already has its U.
   ASSERT_TRUE(add_winograd_weights(&g, &added).ok());
   EXPECT_EQ(added, 0);
+  }
 }
 
 struct Converted {
@@ -164,7 +171,7 @@ TEST(WinogradWeights, SessionsOverBothFilesAgreeBitForBit) {
     uint64_t others_end = 0, first_u = UINT64_MAX;
     for (const fb::Tensor* t : *gm.tensors()) {
       if (t->kind() != fb::TensorKind::Weight) continue;
-      if (t->packing() == format::kPackingWinogradF2x3) first_u = std::min<uint64_t>(first_u, t->offset());
+      if (format::is_winograd_packing(t->packing())) first_u = std::min<uint64_t>(first_u, t->offset());
       else others_end = std::max<uint64_t>(others_end, t->offset() + t->size());
     }
     EXPECT_LT(first_u, UINT64_MAX);

@@ -319,21 +319,22 @@ int GraphBuilder::sinkhorn(const std::string& name, int src, int dst, double reg
   return y;
 }
 
-int GraphBuilder::add_winograd_u(const std::string& op_name) {
+int GraphBuilder::add_winograd_u(const std::string& op_name, int stride) {
   OpSpec* op = nullptr;
   for (OpSpec& o : ops)
     if (o.name == op_name) op = &o;
   if (!op) throw std::invalid_argument("add_winograd_u: no op " + op_name);
   const auto& ws = shape(op->weights[0]);
   const auto& xs = shape(op->inputs[0]);
-  const kernels::Conv2dShape cs{int(xs[0]), int(xs[1]), int(xs[2]), int(ws[0]), 3, 1};
+  const kernels::Conv2dShape cs{int(xs[0]), int(xs[1]), int(xs[2]), int(ws[0]), 3, stride};
   std::vector<float> u(kernels::conv_winograd_weight_floats(cs));
   if (tensors[op->weights[0]].packing == format::kPackingConvRowTile12)
     kernels::pack_conv_weight_winograd_from_tiles(cs, values(op->weights[0]), u.data());
   else
     kernels::pack_conv_weight_winograd(cs, values(op->weights[0]), u.data());
-  const int t = weight_values(op_name + ".u", {ws[0], ws[1], 4, 4}, std::move(u));
-  tensors[t].packing = format::kPackingWinogradF2x3;
+  const int64_t patch = stride == 2 ? 5 : 4;
+  const int t = weight_values(op_name + ".u", {ws[0], ws[1], patch, patch}, std::move(u));
+  tensors[t].packing = format::winograd_packing_for_stride(stride);
   tensors[t].size_override = static_cast<int64_t>(tensors[t].values.size() * 4);
   op->weights.push_back(t);  // ops is not resized by adding a tensor: op stays valid
   return t;

@@ -87,7 +87,7 @@ class GraphBuilder {
   // Gives conv `op_name` a third weight `<op_name>.u`: the Winograd U of its weight 0 (row-major
   // as the builder makes it, or tiled after pack_weights) in the kernels' layout, as osmi-convert
   // --winograd-weights writes it. Returns the tensor; throws std::invalid_argument if no such op.
-  int add_winograd_u(const std::string& op_name);
+  int add_winograd_u(const std::string& op_name, int stride = 1);  // the transform of that stride
 
   // Offsets: weights packed at 64-byte multiples; arena tensors each get their own region (no
   // reuse), which is always a valid plan. Tests may edit offsets afterwards.

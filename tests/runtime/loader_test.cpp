@@ -263,14 +263,37 @@ TEST(Loader, StoredWinogradWeights) {
   EXPECT_TRUE(li.status.ok()) << li.status.message();
 
   g = chain_builder();
-  g.add_winograd_u("conv2");  // stride 2
-  expect_rejected(g, "op 1 'conv2' (Conv2d): has a Winograd weight (weight 2 'conv2.u') but is a 3x3 "
-                     "stride-2 conv; Winograd F(2x2, 3x3) needs 3x3 stride 1");
+  g.add_winograd_u("conv2", 2);  // stride 2: its own transform, accepted on either layout too
+  li = load_image(g.finish());
+  EXPECT_TRUE(li.status.ok()) << li.status.message();
+  g = chain_builder();
+  g.pack_weights();
+  g.add_winograd_u("conv2", 2);
+  li = load_image(g.finish());
+  EXPECT_TRUE(li.status.ok()) << li.status.message();
+
+  g = chain_builder();
+  g.add_winograd_u("conv2");  // the stride-1 transform on a stride-2 conv
+  expect_rejected(g, "op 1 'conv2' (Conv2d): weight 2 'conv2.u' has packing 3 (WinogradF2x3); the third "
+                     "weight of a stride-2 Conv2d must be WinogradF2x3S2");
+  g = chain_builder();
+  g.add_winograd_u("conv1", 2);  // and the other way round
+  expect_rejected(g, "op 0 'conv1' (Conv2d): weight 2 'conv1.u' has packing 4 (WinogradF2x3S2); the third "
+                     "weight of a stride-1 Conv2d must be WinogradF2x3");
   g = chain_builder();
   g.tensors[g.add_winograd_u("conv1")].packing = format::kPackingRowMajor;
   g.tensors[tensor(g, "conv1.u")].size_override = -1;
-  expect_rejected(g, "op 0 'conv1' (Conv2d): weight 2 'conv1.u' has packing 0 (RowMajor); a Conv2d's "
-                     "third weight must be WinogradF2x3");
+  expect_rejected(g, "op 0 'conv1' (Conv2d): weight 2 'conv1.u' has packing 0 (RowMajor); the third "
+                     "weight of a stride-1 Conv2d must be WinogradF2x3");
+  g = chain_builder();
+  g.tensors[g.add_winograd_u("conv2", 2)].shape = {4, 4, 4, 4};
+  expect_rejected(g, "tensor 'conv2.u' has packing 4 (WinogradF2x3S2), which needs a shape of rank 4 "
+                     "ending 5x5 and a packed size below 2^62 bytes; its shape is [4,4,4,4]");
+  g = chain_builder();
+  g.tensors[g.add_winograd_u("conv2", 2)].values[24 * 48 + 3 * 12 + 3] -= 0.25f;  // last ξ (planes of 48), ci 3, co 3
+  expect_rejected(g, "op 1 'conv2' (Conv2d): weight 2 'conv2.u' is not the Winograd transform of "
+                     "weight 0 'conv2.weight' (output channel 3, input channel 3 differ): convert the "
+                     "model again");
   g = chain_builder();
   g.tensors[g.add_winograd_u("conv1")].shape = {4, 3, 3, 3};
   expect_rejected(g, "tensor 'conv1.u' has packing 3 (WinogradF2x3), which needs a shape of rank 4 "
@@ -286,6 +309,11 @@ TEST(Loader, StoredWinogradWeights) {
   std::swap(g.ops[0].weights[1], g.ops[0].weights[2]);  // U in the bias's slot
   expect_rejected(g, "op 0 'conv1' (Conv2d): weight 1 'conv1.u' has packing 3 (WinogradF2x3), but this "
                      "op reads it as RowMajor");
+  g = chain_builder();
+  g.add_winograd_u("conv1");
+  std::swap(g.ops[0].weights[0], g.ops[0].weights[2]);  // U in the weight's slot
+  expect_rejected(g, "op 0 'conv1' (Conv2d): weight 0 'conv1.u' has packing 3 (WinogradF2x3), but this "
+                     "op reads it as ConvRowTile12 or RowMajor");
   // Data: a U that is another transform than this runtime's (loads with the checksum resealed).
   g = chain_builder();
   g.tensors[g.add_winograd_u("conv1")].values[0] += 0.5f;  // co 0, ci 0, ξ 0: a sampled pair

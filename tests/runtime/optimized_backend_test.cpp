@@ -196,6 +196,13 @@ void compare_all(GraphBuilder (*make)(uint32_t), const char* tag) {
 TEST(OptimizedBackend, AllOpsMatchReferenceEveryIsaAndThreadCount) { compare_all(all_ops, "all_ops"); }
 TEST(OptimizedBackend, NarrowLayersFallBackAndMatch) { compare_all(narrow, "narrow"); }
 
+// Two weights' bytes as the Session merges them: one range when b starts within the 64-byte
+// alignment padding after a.
+size_t span(const fb::Tensor& a, const fb::Tensor& b) {
+  if (b.offset() <= a.offset() + a.size() + 64) return b.offset() + b.size() - a.offset();
+  return a.size() + b.size();
+}
+
 // Weight slot `slot` of the model's first op, as the file holds it.
 const fb::Tensor& first_op_weight(const Model& m, int slot) {
   const fb::Op& op = *m.graph().ops()->Get(0);
@@ -203,8 +210,9 @@ const fb::Tensor& first_op_weight(const Model& m, int slot) {
 }
 
 // 3x3 stride-2 convs: with >= 128 input channels the optimized backend runs them as the
-// stride-2 Winograd (conv_winograd_pays), its 25-plane U converted at create (a file stores
-// none), and never reads weight 0 in place; with 64 it keeps the direct convolution.
+// stride-2 Winograd (conv_winograd_pays), its 25-plane U converted at create, or read in place
+// where the file stores it (WinogradF2x3S2, the same bits), and never reads weight 0 in place;
+// with 64 it keeps the direct convolution.
 GraphBuilder downsample(uint32_t seed, int cin) {
   GraphBuilder g(seed);
   const int x = g.input("x", {cin, 9, 11});
@@ -234,6 +242,18 @@ TEST(OptimizedBackend, WideStrideTwoConvsRunAsWinogradAndMatchReference) {
       EXPECT_EQ(s->mapped_weight_bytes_read(), wino ? bias.size() : w0.size() + bias.size()) << what;
       for (int threads : {2, 3})
         EXPECT_EQ(run_once(*li.model, g, opts(false, threads), &s), one) << what << ", " << threads << " threads";
+      if (wino) {
+        GraphBuilder gu = downsample(21, cin);
+        gu.pack_weights();
+        const int u = gu.add_winograd_u("down", 2);
+        LoadedImage stored = load_image(gu.finish());
+        ASSERT_TRUE(stored.status.ok()) << stored.status.message();
+        EXPECT_EQ(run_once(*stored.model, gu, opts(false, 2), &s), one) << what << ", stored U";
+        EXPECT_EQ(s->converted_weight_bytes(), 0u) << what << ", stored U";
+        EXPECT_EQ(s->mapped_weight_bytes_read(),
+                  span(first_op_weight(*stored.model, 1), *stored.model->graph().tensors()->Get(u)))
+            << what << ", stored U";
+      }
       const Outputs direct = run_once(*li.model, g, opts(false, 1, false), &s);
       expect_close(direct, ref, what + " direct");
       EXPECT_EQ(s->converted_weight_bytes(), 0u) << what << " direct";
@@ -275,8 +295,8 @@ TEST(OptimizedBackend, PackedSizesAndLayoutsAreVerified) {
   {  // unknown id
     GraphBuilder g = all_ops(1);
     g.pack_weights();
-    g.tensors[tensor(g, "conv1.weight")].packing = format::kPackingWinogradF2x3 + 1;  // first unknown
-    expect_rejected(g, "tensor 'conv1.weight' uses weight packing 4, which this runtime does not support");
+    g.tensors[tensor(g, "conv1.weight")].packing = format::kPackingWinogradF2x3S2 + 1;  // first unknown
+    expect_rejected(g, "tensor 'conv1.weight' uses weight packing 5, which this runtime does not support");
   }
   {  // conv layout on a Linear weight (sizes consistent for the claimed layout)
     GraphBuilder g = all_ops(1);
@@ -525,13 +545,6 @@ TEST(SharedConvertedWeights, LockMemoryCountsSharedLocks) {
 
 namespace osmi::test {
 namespace {
-
-// Two weights' bytes as the Session merges them: one range when b starts within the 64-byte
-// alignment padding after a.
-size_t span(const fb::Tensor& a, const fb::Tensor& b) {
-  if (b.offset() <= a.offset() + a.size() + 64) return b.offset() + b.size() - a.offset();
-  return a.size() + b.size();
-}
 
 // lock_memory and prefault cover the mapped weights the runs read and no others: not a weight
 // converted at create (row-major conv weight for the packed kernels, packed weight for the

@@ -70,7 +70,7 @@ uint64_t weight_scalars(const fb::Model& m) {
   uint64_t total = 0;
   for (flatbuffers::uoffset_t i = 0; i < m.tensors()->size(); ++i) {
     const fb::Tensor& t = *m.tensors()->Get(i);
-    if (t.kind() == fb::TensorKind::Weight && t.packing() != format::kPackingWinogradF2x3)
+    if (t.kind() == fb::TensorKind::Weight && !format::is_winograd_packing(t.packing()))
       total += numel(m, static_cast<int>(i));
   }
   return total;
@@ -80,7 +80,7 @@ uint64_t winograd_weight_bytes(const fb::Model& m, int* tensors) {
   uint64_t total = 0;
   *tensors = 0;
   for (const fb::Tensor* t : *m.tensors()) {
-    if (t->kind() == fb::TensorKind::Weight && t->packing() == format::kPackingWinogradF2x3) {
+    if (t->kind() == fb::TensorKind::Weight && format::is_winograd_packing(t->packing())) {
       total += t->size();
       ++*tensors;
     }

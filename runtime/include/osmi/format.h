@@ -37,6 +37,17 @@ inline constexpr uint32_t kPackingConvRowTile12 = 2;
 // maps them instead of converting at create. Logical shape [Cout,Cin,4,4] (one 4x4 U per
 // channel pair); stored as 16 planes of 12-channel tiles, 16*ceil(Cout/12)*12*Cin floats.
 inline constexpr uint32_t kPackingWinogradF2x3 = 3;
+// The same for a 3x3 stride-2 Conv weight: conv_winograd.h's stride-2 transform (5x5 U per
+// channel pair). Logical shape [Cout,Cin,5,5]; stored as 25 planes of 12-channel tiles,
+// 25*ceil(Cout/12)*12*Cin floats.
+inline constexpr uint32_t kPackingWinogradF2x3S2 = 4;
+// The Winograd packing of a 3x3 conv of this stride (0: none).
+inline constexpr uint32_t winograd_packing_for_stride(int stride) {
+  return stride == 1 ? kPackingWinogradF2x3 : stride == 2 ? kPackingWinogradF2x3S2 : 0;
+}
+inline constexpr bool is_winograd_packing(uint32_t p) {
+  return p == kPackingWinogradF2x3 || p == kPackingWinogradF2x3S2;
+}
 
 struct FileHeader {
   char magic[8];

@@ -14,8 +14,8 @@
 // its rounding error is that of a few additions more than the direct convolution's. Same
 // driver, 25 GEMMs per K block instead of 16.
 //
-// Weight layout (format::kPackingWinogradF2x3, session-converted; stride 2: 25 planes, made by
-// the session only, never stored in a model file): the 16 matrices U_ξ
+// Weight layout (format::kPackingWinogradF2x3, session-converted or stored by osmi-convert
+// --winograd-weights; stride 2: format::kPackingWinogradF2x3S2, 25 planes): the 16 matrices U_ξ
 // [cout][cin], each cut into tiles of 12 output channels stored ci-major:
 //   packed[((ξ·tiles + t)·cin + ci)·12 + i] = U_ξ[12t + i][ci], zero rows past cout.
 // U is computed in double from the [cout][cin][3][3] weights and rounded once.
