@@ -272,6 +272,14 @@ TEST(Loader, StoredWinogradWeights) {
   li = load_image(g.finish());
   EXPECT_TRUE(li.status.ok()) << li.status.message();
 
+  {  // a 3x3 stride-3 conv has no Winograd form here
+    GraphBuilder g3(3);
+    const int img = g3.input("img", {3, 9, 9});
+    g3.mark_output(g3.conv2d("conv3", img, 4, 3, 3, fb::Activation::LeakyReLU));
+    g3.add_winograd_u("conv3");
+    expect_rejected(g3, "op 0 'conv3' (Conv2d): has a Winograd weight (weight 2 'conv3.u') but is a 3x3 "
+                        "stride-3 conv; Winograd F(2x2, 3x3) needs 3x3 stride 1 or 2");
+  }
   g = chain_builder();
   g.add_winograd_u("conv2");  // the stride-1 transform on a stride-2 conv
   expect_rejected(g, "op 1 'conv2' (Conv2d): weight 2 'conv2.u' has packing 3 (WinogradF2x3); the third "
