@@ -101,7 +101,7 @@ Status add_winograd_weights(graph::Graph* g, int* added) {
     graph::Tensor u;
     u.name = w.name + ".winograd_u";
     u.kind = graph::TensorKind::Weight;
-    const int64_t patch = cs.stride == 2 ? 5 : 4;  // the transform's U per channel pair
+    const int64_t patch = kernels::conv_winograd_patch(cs.stride);
     u.shape = {w.shape[0], w.shape[1], patch, patch};
     u.packing = format::winograd_packing_for_stride(cs.stride);
     if (!w.data.empty()) {

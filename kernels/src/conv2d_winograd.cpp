@@ -49,8 +49,8 @@ constexpr size_t kVKeepBytes = size_t(10) << 20;  // 10 MiB
 int round_up(int v, int m) { return (v + m - 1) / m * m; }
 int ceil_div(int a, int b) { return (a + b - 1) / b; }
 
-// Transform positions ξ (GEMMs per K block): the 4x4 patch of stride 1, the 5x5 of stride 2.
-int wino_planes(const Conv2dShape& s) { return s.stride == 2 ? 25 : 16; }
+// Transform positions ξ (GEMMs per K block): one per element of the patch.
+int wino_planes(const Conv2dShape& s) { return conv_winograd_patch(s.stride) * conv_winograd_patch(s.stride); }
 // The 2x2 output tiles cover the output (the input's size at stride 1).
 int tiles_h(const Conv2dShape& s) { return ceil_div(s.out_h(), 2); }
 int tiles_w(const Conv2dShape& s) { return ceil_div(s.out_w(), 2); }
@@ -99,7 +99,8 @@ ScratchLayout scratch_layout(const Conv2dShape& s, const TileBlocking& tbk, int 
 
 struct WinoJob {
   const UkTable* t;
-  detail::WinoTransforms tr;
+  detail::WinoInputFn input;    // the active ISA's transforms for this stride
+  detail::WinoOutputFn output;
   Conv2dShape s;
   int planes, oh, ow, th, tw, ntiles, kc;
   const float* x;
@@ -142,7 +143,7 @@ void wino_chunk(const WinoJob& j, int chunk, int thread) {
     in.cl0 = 0;
     in.cl1 = in.kc;
     in.v = v_of(ci0 / j.kc);
-    (j.s.stride == 2 ? j.tr.input_s2 : j.tr.input)(in);
+    j.input(in);
   };
   if (j.sl.keep_v && !j.sl.shared_v)
     for (int ci0 = 0; ci0 < cin; ci0 += j.kc) transform(ci0);
@@ -195,7 +196,7 @@ void wino_chunk(const WinoJob& j, int chunk, int thread) {
     }
     const detail::WinoOutput out{m, ms, tb, cs0, j.oh, j.ow, j.tw, t0, nt, cs0,
                                  std::min(cout, ce * kTile), j.bias, j.res, j.act, j.slope, j.y};
-    (j.s.stride == 2 ? j.tr.output_s2 : j.tr.output)(out);
+    j.output(out);
   }
 }
 
@@ -349,7 +350,9 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
   const int threads = pool ? pool->threads() : 1;
   WinoJob j{};
   j.t = &t;
-  j.tr = detail::winograd_f2x3_transforms_for(t.isa);
+  const detail::WinoTransforms tr = detail::winograd_f2x3_transforms_for(t.isa);
+  j.input = s.stride == 2 ? tr.input_s2 : tr.input;
+  j.output = s.stride == 2 ? tr.output_s2 : tr.output;
   j.s = s;
   j.planes = wino_planes(s);
   j.oh = s.out_h();
@@ -408,7 +411,7 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
         in.cl0 = ci - in.ci0;
         in.cl1 = std::min(c1, in.ci0 + in.kc) - in.ci0;
         in.v = jj.scratch + kb * jj.sl.v_block;
-        (jj.s.stride == 2 ? jj.tr.input_s2 : jj.tr.input)(in);
+        jj.input(in);
         ci = in.ci0 + in.cl1;
       }
     };

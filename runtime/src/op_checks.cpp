@@ -9,6 +9,7 @@
 
 #include "model_checks.h"
 #include "osmi/kernels/conv.h"
+#include "osmi/kernels/conv_winograd.h"
 #include "osmi/kernels/gemm.h"
 #include "osmi/kernels/reference.h"
 #include "osmi/kernels/transformer.h"
@@ -250,7 +251,7 @@ Status check_conv(const OpChecker& c, const fb::Conv2dOptions& o) {
                     " (" + packing_name(c.packing(c.w(2))) + "); the third weight of a stride-" +
                     std::to_string(s) + " Conv2d must be " + packing_name(want));
     }
-    const int64_t a = s == 1 ? 4 : 5;  // the transform's patch
+    const int64_t a = kernels::conv_winograd_patch(static_cast<int>(s));
     OSMI_RETURN_IF_ERROR(c.expect_w(2, {cout, x[0], a, a}));
   }
   const int64_t ho = (x[1] + 2 * (k / 2) - k) / s + 1, wo = (x[2] + 2 * (k / 2) - k) / s + 1;

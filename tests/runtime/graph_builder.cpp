@@ -332,7 +332,7 @@ int GraphBuilder::add_winograd_u(const std::string& op_name, int stride) {
     kernels::pack_conv_weight_winograd_from_tiles(cs, values(op->weights[0]), u.data());
   else
     kernels::pack_conv_weight_winograd(cs, values(op->weights[0]), u.data());
-  const int64_t patch = stride == 2 ? 5 : 4;
+  const int64_t patch = kernels::conv_winograd_patch(stride);
   const int t = weight_values(op_name + ".u", {ws[0], ws[1], patch, patch}, std::move(u));
   tensors[t].packing = format::winograd_packing_for_stride(stride);
   tensors[t].size_override = static_cast<int64_t>(tensors[t].values.size() * 4);

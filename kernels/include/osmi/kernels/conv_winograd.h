@@ -30,6 +30,10 @@ class ThreadPool;
 
 // The shapes conv2d_winograd runs: 3x3, stride 1 or 2 (padding 1).
 inline bool conv_winograd_applies(const Conv2dShape& s) { return s.k == 3 && (s.stride == 1 || s.stride == 2); }
+// The side of the transform's patch, and of U per channel pair: 4 at stride 1, 5 at stride 2
+// (the U planes are its square; a stored U has shape [Cout,Cin,patch,patch]).
+inline int conv_winograd_patch(int stride) { return stride == 2 ? 5 : 4; }
+
 // The shapes where it beats conv2d_packed (what the runtime picks): with fewer than 16 input
 // channels each of the 16 GEMMs is a K <= 15 micro-kernel call per tile, mostly prologue and
 // epilogue (DarkNet's first conv, 3 -> 32: 0.98x at 1 thread, 0.69x at 2, measured). Stride 2
