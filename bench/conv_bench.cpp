@@ -81,9 +81,11 @@ void counters(benchmark::State& st, double flops, int threads, double peak1, int
   st.counters["count"] = count;
 }
 
-// wino: conv2d_winograd (3x3, stride 1 or 2); GFLOPS still counts the direct convolution's FLOPs
-// (an effective rate: the Winograd path executes 4/9 of the multiplies, 25/36 at stride 2).
-void bm_ours(benchmark::State& st, ConvCase c, int threads, k::Isa isa, bool wino = false) {
+// wino: conv2d_winograd (3x3, stride 1 or 2) with output tile `tile`; GFLOPS still counts the
+// direct convolution's FLOPs (an effective rate: the Winograd path executes 4/9 of the
+// multiplies, 25/36 at stride 2, 1/4 by F(4x4, 3x3)).
+void bm_ours(benchmark::State& st, ConvCase c, int threads, k::Isa isa, bool wino = false,
+             k::WinoTile tile = k::WinoTile::k2x2) {
   if (!k::set_isa(isa)) {
     st.SkipWithError("ISA not supported here");
     return;
@@ -91,17 +93,17 @@ void bm_ours(benchmark::State& st, ConvCase c, int threads, k::Isa isa, bool win
   const k::Conv2dShape& s = c.s;
   auto x = rnd(size_t(s.cin) * s.h * s.w, 1), w = rnd(size_t(s.cout) * s.cin * s.k * s.k, 2, 0.05f);
   auto b = rnd(s.cout, 3);
-  std::vector<float> packed(wino ? k::conv_winograd_weight_floats(s) : k::conv_weight_floats(s));
+  std::vector<float> packed(wino ? k::conv_winograd_weight_floats(s, tile) : k::conv_weight_floats(s));
   std::vector<float> y(size_t(s.cout) * s.out_h() * s.out_w());
-  if (wino) k::pack_conv_weight_winograd(s, w.data(), packed.data());
+  if (wino) k::pack_conv_weight_winograd(s, w.data(), packed.data(), nullptr, tile);
   else k::pack_conv_weight(s, w.data(), packed.data());
-  std::vector<float> scratch(wino ? k::conv2d_winograd_scratch_floats(s, threads)
+  std::vector<float> scratch(wino ? k::conv2d_winograd_scratch_floats(s, threads, tile)
                                   : k::conv2d_scratch_floats(s, threads));
   k::ThreadPool pool({threads, 50});
   auto run = [&] {
     if (wino)
       k::conv2d_winograd(s, x.data(), packed.data(), b.data(), nullptr, k::Act::LeakyReLU, 0.1f,
-                         y.data(), scratch.data(), &pool);
+                         y.data(), scratch.data(), &pool, tile);
     else
       k::conv2d_packed(s, x.data(), packed.data(), b.data(), nullptr, k::Act::LeakyReLU, 0.1f,
                        y.data(), scratch.data(), &pool);
@@ -195,20 +197,23 @@ struct Backbone {
 };
 
 // wino: the convs conv_winograd_pays for (3x3 stride 1, and stride 2 from 128 input channels) on
-// conv2d_winograd, the rest on conv2d_packed (as the runtime runs them by default).
-void bm_backbone_ours(benchmark::State& st, int threads, bool wino = false) {
+// conv2d_winograd, the rest on conv2d_packed; all as F(2x2, 3x3), or with f4 in the tile the
+// runtime picks (conv_winograd_tile: F(4x4, 3x3) on the stride-1 maps from 30x40 up), which is
+// how the runtime runs them by default.
+void bm_backbone_ours(benchmark::State& st, int threads, bool wino = false, bool f4 = false) {
+  auto tile_of = [f4](const k::Conv2dShape& s) { return f4 ? k::conv_winograd_tile(s) : k::WinoTile::k2x2; };
   Backbone bb(480, 640);
   std::vector<std::vector<float>> packed;
   size_t max_act = 0, max_scratch = 0;
   for (size_t i = 0; i < bb.layers.size(); ++i) {
     const auto& s = bb.layers[i].s;
     const bool w3 = wino && k::conv_winograd_pays(s);
-    packed.emplace_back(w3 ? k::conv_winograd_weight_floats(s) : k::conv_weight_floats(s));
-    if (w3) k::pack_conv_weight_winograd(s, bb.w[i].data(), packed.back().data());
+    packed.emplace_back(w3 ? k::conv_winograd_weight_floats(s, tile_of(s)) : k::conv_weight_floats(s));
+    if (w3) k::pack_conv_weight_winograd(s, bb.w[i].data(), packed.back().data(), nullptr, tile_of(s));
     else k::pack_conv_weight(s, bb.w[i].data(), packed.back().data());
     max_act = std::max(max_act, size_t(s.cout) * s.out_h() * s.out_w());
     max_act = std::max(max_act, size_t(s.cin) * s.h * s.w);
-    max_scratch = std::max(max_scratch, w3 ? k::conv2d_winograd_scratch_floats(s, threads)
+    max_scratch = std::max(max_scratch, w3 ? k::conv2d_winograd_scratch_floats(s, threads, tile_of(s))
                                            : k::conv2d_scratch_floats(s, threads));
   }
   // Three rotating activation buffers: input, the block's mid, and the output.
@@ -221,7 +226,7 @@ void bm_backbone_ours(benchmark::State& st, int threads, bool wino = false) {
     const k::Conv2dShape& s = bb.layers[i].s;
     if (wino && k::conv_winograd_pays(s))
       k::conv2d_winograd(s, x, packed[i].data(), bb.b[i].data(), res, k::Act::LeakyReLU, 0.1f, y,
-                         scratch.data(), &pool);
+                         scratch.data(), &pool, tile_of(s));
     else
       k::conv2d_packed(s, x, packed[i].data(), bb.b[i].data(), res, k::Act::LeakyReLU, 0.1f, y,
                        scratch.data(), &pool);
@@ -322,6 +327,11 @@ int main(int argc, char** argv) {
         if (has512) reg("ours_winograd_avx512", [=](benchmark::State& st) { bm_ours(st, c, t, k::Isa::Avx512, true); });
         if (has2) reg("ours_winograd_avx2", [=](benchmark::State& st) { bm_ours(st, c, t, k::Isa::Avx2, true); });
       }
+      if (k::conv_winograd_applies(c.s, k::WinoTile::k4x4)) {
+        const auto f4 = k::WinoTile::k4x4;
+        if (has512) reg("ours_winograd4_avx512", [=](benchmark::State& st) { bm_ours(st, c, t, k::Isa::Avx512, true, f4); });
+        if (has2) reg("ours_winograd4_avx2", [=](benchmark::State& st) { bm_ours(st, c, t, k::Isa::Avx2, true, f4); });
+      }
 #if OSMI_BENCH_HAVE_OPENCV
       reg("opencv", [=](benchmark::State& st) { bm_opencv(st, c, t); });
 #endif
@@ -337,6 +347,10 @@ int main(int argc, char** argv) {
         ->UseRealTime();
     benchmark::RegisterBenchmark(("backbone/ours_winograd_" + best + "/" + suffix).c_str(),
                                  [=](benchmark::State& st) { bm_backbone_ours(st, t, true); })
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+    benchmark::RegisterBenchmark(("backbone/ours_winograd4_" + best + "/" + suffix).c_str(),
+                                 [=](benchmark::State& st) { bm_backbone_ours(st, t, true, true); })
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
 #if OSMI_BENCH_HAVE_OPENCV

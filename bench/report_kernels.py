@@ -36,7 +36,7 @@ def rates(doc):
         g = b["GFLOPS"]
         if threads == 1:
             g = g * b["real_time"] / b["cpu_time"]
-        isa = "avx2" if "/ours_avx2/" in b["name"] or "/ours_winograd_avx2/" in b["name"] else "avx512"
+        isa = "avx2" if any(f"/{i}_avx2/" in b["name"] for i in ("ours", "ours_winograd", "ours_winograd4")) else "avx512"
         peak1 = PEAK[isa] or b["peak_GFLOPS"] / max(threads, 1)
         best, peak, count = out.get(name, (0.0, peak1 * threads, b.get("count", 1)))
         out[name] = (max(best, g), peak, count)
@@ -50,9 +50,9 @@ def split(name):
 
 
 def table(r, family, peers, isa="avx512", wino=False):
-    """wino: also the Winograd rows (conv_bench's ours_winograd_*), whose GF/s count the direct
-    convolution's FLOPs (effective rates: the Winograd path multiplies 4/9 as often), so their
-    "% peak" can pass 100%."""
+    """wino: also the Winograd rows (conv_bench's ours_winograd_* and ours_winograd4_*), whose GF/s
+    count the direct convolution's FLOPs (effective rates: the Winograd path multiplies 4/9 as
+    often, F(4x4, 3x3) 1/4), so their "% peak" can pass 100%."""
     rows = collections.OrderedDict()
     for name, (g, peak, count) in r.items():
         fam, impl, shape, t = split(name)
@@ -62,12 +62,15 @@ def table(r, family, peers, isa="avx512", wino=False):
     # isa: the best ISA of the host, whose rows are "ours"; on an AVX2-only host (no ours_avx512
     # rows) the AVX2 rows are ours and the forced-AVX2 columns would repeat them.
     base, wbest, w2 = f"ours_{isa}", f"ours_winograd_{isa}", "ours_winograd_avx2"
+    w4 = f"ours_winograd4_{isa}"
     lower = isa != "avx2"
-    impls = [base] + ([wbest] if wino else []) + (["ours_avx2"] + ([w2] if wino else []) if lower else []) + peers
-    ratios = [(base, p) for p in peers] + ([(wbest, p) for p in peers] + [(wbest, base)] if wino else [])
+    impls = [base] + ([wbest, w4] if wino else []) + (["ours_avx2"] + ([w2] if wino else []) if lower else []) + peers
+    ratios = [(base, p) for p in peers] + ([(wbest, p) for p in peers] + [(wbest, base)] if wino else []) + \
+             ([(w4, p) for p in peers] + [(w4, wbest)] if wino else [])
     short = lambda a: a.replace("ours_", "").replace(f"_{isa}", "")
     head = ["shape", "thr"] + [f"{i} GF/s" for i in impls] + [f"{short(a) if a != base else 'ours'}/{b if b != base else 'direct'}" for a, b in ratios] + \
-           ["ours % peak"] + (["winograd % peak (effective)"] if wino else []) + (["avx2 % avx2-peak"] if lower else [])
+           ["ours % peak"] + (["winograd % peak (effective)", "winograd4 % peak (effective)"] if wino else []) + \
+           (["avx2 % avx2-peak"] if lower else [])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for (shape, t), d in rows.items():
         cells = [shape, str(t)]
@@ -78,6 +81,7 @@ def table(r, family, peers, isa="avx512", wino=False):
         cells.append(f"{100 * d[base][0] / d[base][1]:.0f}%" if base in d else "—")
         if wino:
             cells.append(f"{100 * d[wbest][0] / d[wbest][1]:.0f}%" if wbest in d else "—")
+            cells.append(f"{100 * d[w4][0] / d[w4][1]:.0f}%" if w4 in d else "—")
         if lower:
             cells.append(f"{100 * d['ours_avx2'][0] / d['ours_avx2'][1]:.0f}%" if "ours_avx2" in d else "—")
         lines.append("| " + " | ".join(cells) + " |")
@@ -133,11 +137,15 @@ def main():
     md += ["## Convolutions at 480×640 (LeakyReLU fused; `count` = occurrences per DarkNet / fusion branch)", "",
            "`ours` is the direct implicit-GEMM convolution, `winograd` the F(2×2, 3×3) one the runtime uses for "
            "3×3 stride-1 convs by default (and its stride-2 variant, for the stride-2 convs from 128 input "
-           "channels: `conv_winograd_pays`); its GF/s and % peak are effective (the direct convolution's FLOPs "
-           "over its time: it multiplies 4/9 as often, 25/36 at stride 2, so it can pass 100%).", ""]
+           "channels: `conv_winograd_pays`), `winograd4` the F(4×4, 3×3) one (stride 1), which the runtime "
+           "uses instead on feature maps of at least 64 4×4 tiles (30×40 and up: `conv_winograd_tile`); their "
+           "GF/s and % peak are effective (the direct convolution's FLOPs over their time: F(2×2, 3×3) "
+           "multiplies 4/9 as often, 25/36 at stride 2, F(4×4, 3×3) 1/4, so they can pass 100%).", ""]
     t, crows = table(rc, "conv", ["opencv"], isa, wino=True)
     md += [t, ""]
-    md += ["## Darknet-53 backbone (52 convs, 480×640), ours vs OpenCV DNN readNetFromDarknet", ""]
+    md += ["## Darknet-53 backbone (52 convs, 480×640), ours vs OpenCV DNN readNetFromDarknet", "",
+           "`winograd`: every Winograd conv as F(2×2, 3×3); `winograd4`: as the runtime runs them by "
+           "default, F(4×4, 3×3) on the stride-1 maps from 30×40 up.", ""]
     t, brows = table(rc, "backbone", ["opencv"], isa, wino=True)
     md += [t, ""]
     with open(out_md, "w") as f:

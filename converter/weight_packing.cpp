@@ -101,16 +101,19 @@ Status add_winograd_weights(graph::Graph* g, int* added) {
     graph::Tensor u;
     u.name = w.name + ".winograd_u";
     u.kind = graph::TensorKind::Weight;
-    const int64_t patch = kernels::conv_winograd_patch(cs.stride);
+    // The tile the runtime would convert to for this feature map (conv_winograd_tile).
+    const kernels::WinoTile tile = kernels::conv_winograd_tile(cs);
+    const int64_t patch = kernels::conv_winograd_patch(cs.stride, tile);
     u.shape = {w.shape[0], w.shape[1], patch, patch};
-    u.packing = format::winograd_packing_for_stride(cs.stride);
+    u.packing = tile == kernels::WinoTile::k4x4 ? format::kPackingWinogradF4x3
+                                                : format::winograd_packing_for_stride(cs.stride);
     if (!w.data.empty()) {
       if (static_cast<int64_t>(w.data.size()) != w.numel())
         return Status(StatusCode::kInternal, "winograd: weight '" + w.name + "' has no data");
-      u.data.resize(kernels::conv_winograd_weight_floats(cs));
-      kernels::pack_conv_weight_winograd(cs, w.data.data(), u.data.data());
+      u.data.resize(kernels::conv_winograd_weight_floats(cs, tile));
+      kernels::pack_conv_weight_winograd(cs, w.data.data(), u.data.data(), nullptr, tile);
     }
-    if (u.stored_floats() != kernels::conv_winograd_weight_floats(cs))
+    if (u.stored_floats() != kernels::conv_winograd_weight_floats(cs, tile))
       return Status(StatusCode::kInternal, "winograd: size of '" + u.name + "' disagrees with the kernels");
     op.weights.push_back(static_cast<int>(g->tensors.size()));
     g->tensors.push_back(std::move(u));  // invalidates w, read no more

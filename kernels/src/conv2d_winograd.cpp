@@ -1,6 +1,7 @@
 // Winograd F(2x2, 3x3) convolution (conv_winograd.h) on the packed-GEMM micro-kernels; stride 2
 // runs the same driver with the 25-plane transform (winograd_f2x3s2_transforms_impl.h) in place of
-// the 16 planes below.
+// the 16 planes below, and F(4x4, 3x3) with 36 planes (winograd_f4x3_transforms_impl.h) over
+// 4x4-pixel tiles.
 //
 // Per chunk (a block of <= 64 output tiles = 256 pixels, or a whole image of <= 96 tiles, x a
 // range of 12-channel tiles, one pool task):
@@ -50,10 +51,14 @@ int round_up(int v, int m) { return (v + m - 1) / m * m; }
 int ceil_div(int a, int b) { return (a + b - 1) / b; }
 
 // Transform positions ξ (GEMMs per K block): one per element of the patch.
-int wino_planes(const Conv2dShape& s) { return conv_winograd_patch(s.stride) * conv_winograd_patch(s.stride); }
-// The 2x2 output tiles cover the output (the input's size at stride 1).
-int tiles_h(const Conv2dShape& s) { return ceil_div(s.out_h(), 2); }
-int tiles_w(const Conv2dShape& s) { return ceil_div(s.out_w(), 2); }
+int wino_planes(const Conv2dShape& s, WinoTile tile) {
+  const int p = conv_winograd_patch(s.stride, tile);
+  return p * p;
+}
+// The 2x2 (4x4) output tiles cover the output (the input's size at stride 1).
+int tile_side(const Conv2dShape& s, WinoTile tile) { return s.stride == 1 && tile == WinoTile::k4x4 ? 4 : 2; }
+int tiles_h(const Conv2dShape& s, WinoTile tile) { return ceil_div(s.out_h(), tile_side(s, tile)); }
+int tiles_w(const Conv2dShape& s, WinoTile tile) { return ceil_div(s.out_w(), tile_side(s, tile)); }
 
 struct TileBlocking {
   int tb;      // tiles per block (multiple of 16)
@@ -78,11 +83,11 @@ struct ScratchLayout {
   size_t v_block;  // floats of one K block's V: planes · tb · kc
   size_t v, m, work, total;  // per-thread offsets and slice size
 };
-ScratchLayout scratch_layout(const Conv2dShape& s, const TileBlocking& tbk, int threads) {
+ScratchLayout scratch_layout(const Conv2dShape& s, WinoTile tile, const TileBlocking& tbk, int threads) {
   const int cs = std::min(round_up(s.cout, kTile), kCoSubTiles * kTile);
   const int kc = std::min(kKc, std::max(s.cin, 1));
   const int kblocks = ceil_div(std::max(s.cin, 1), kc);
-  const size_t planes = static_cast<size_t>(wino_planes(s));
+  const size_t planes = static_cast<size_t>(wino_planes(s, tile));
   ScratchLayout l;
   l.v_block = planes * tbk.tb * kc;
   const bool fits = l.v_block * kblocks * sizeof(float) <= kVKeepBytes;
@@ -92,7 +97,9 @@ ScratchLayout scratch_layout(const Conv2dShape& s, const TileBlocking& tbk, int 
   l.v = 0;
   l.m = l.v + (l.shared_v ? 0 : l.v_block * (l.keep_v ? kblocks : 1));
   l.work = l.m + planes * cs * tbk.tb;
-  const int work_rows = s.stride == 2 ? detail::kWinoS2WorkRows : detail::kWinoWorkRows;
+  const int work_rows = s.stride == 2            ? detail::kWinoS2WorkRows
+                        : tile == WinoTile::k4x4 ? detail::kWinoF4WorkRows
+                                                 : detail::kWinoWorkRows;
   l.total = l.work + static_cast<size_t>(round_up(work_rows * (kMaxSingleTb + 2), 16));
   return l;
 }
@@ -202,17 +209,33 @@ void wino_chunk(const WinoJob& j, int chunk, int thread) {
 
 }  // namespace
 
-size_t conv_winograd_weight_floats(const Conv2dShape& s) {
-  return static_cast<size_t>(wino_planes(s)) * round_up(s.cout, kTile) * s.cin;
+size_t conv_winograd_weight_floats(const Conv2dShape& s, WinoTile tile) {
+  return static_cast<size_t>(wino_planes(s, tile)) * round_up(s.cout, kTile) * s.cin;
 }
 
 namespace {
 
-constexpr int kMaxPlanes = 25;
+constexpr int kMaxPlanes = 36;
 
 // U = G g Gᵀ for one 3x3 kernel g (taps g(ky, kx) = g[ky·ts + kx·tx]), in double, rounded once;
 // stride 1: G = [1 0 0; ½ ½ ½; ½ −½ ½; 0 0 1], u[4r + c].
 // Stride 2: G = [1 0 0; 1 0 1; 0 0 1; 0 1 0; 0 1 0] (winograd_f2x3s2_transforms_impl.h), u[5r + c].
+// F(4x4, 3x3): G of winograd_f4x3_transforms_impl.h, u[6r + c].
+void winograd_u_f4(const float* g, size_t ts, size_t tx, float u[36]) {
+  constexpr double kG[6][3] = {{0.25, 0, 0},
+                               {-1.0 / 6, -1.0 / 6, -1.0 / 6},
+                               {-1.0 / 6, 1.0 / 6, -1.0 / 6},
+                               {1.0 / 24, 1.0 / 12, 1.0 / 6},
+                               {1.0 / 24, -1.0 / 12, 1.0 / 6},
+                               {0, 0, 1}};
+  double gg[6][3];  // G g
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 3; ++c)
+      gg[r][c] = kG[r][0] * g[c * tx] + kG[r][1] * g[ts + c * tx] + kG[r][2] * g[2 * ts + c * tx];
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 6; ++c)
+      u[6 * r + c] = static_cast<float>(gg[r][0] * kG[c][0] + gg[r][1] * kG[c][1] + gg[r][2] * kG[c][2]);
+}
 void winograd_u_s2(const float* g, size_t ts, size_t tx, float u[25]) {
   double gg[5][3];
   for (int c = 0; c < 3; ++c) {
@@ -251,8 +274,9 @@ void winograd_u(const float* g, size_t ts, size_t tx, float u[16]) {
 // U of output channel co, input channel ci, from either weight layout: the plain [Cout,Cin,3,3]
 // tensor or the GEMM packer's 12-row tiles (tiles12[(t·K + ci·9 + 3ky + kx)·12 + i], taps 12
 // floats apart). One place for the index math, shared by the packers and the matcher below.
-void winograd_u_of(const Conv2dShape& s, const float* w, bool tiles12, int co, int ci, float u[kMaxPlanes]) {
-  const auto transform = s.stride == 2 ? &winograd_u_s2 : &winograd_u;
+void winograd_u_of(const Conv2dShape& s, WinoTile tile, const float* w, bool tiles12, int co, int ci,
+                   float u[kMaxPlanes]) {
+  const auto transform = s.stride == 2 ? &winograd_u_s2 : tile == WinoTile::k4x4 ? &winograd_u_f4 : &winograd_u;
   if (tiles12) {
     const size_t kdim = static_cast<size_t>(s.cin) * 9;
     transform(w + (static_cast<size_t>(co / kTile) * kdim + static_cast<size_t>(ci) * 9) * kTile + co % kTile,
@@ -262,7 +286,7 @@ void winograd_u_of(const Conv2dShape& s, const float* w, bool tiles12, int co, i
   }
 }
 
-// Packed U: 16 (stride 2: 25) planes of round_up(Cout, 12)·Cin floats; in plane ξ, (co, ci) sits at
+// Packed U: 16 (stride 2: 25, F(4x4, 3x3): 36) planes of round_up(Cout, 12)·Cin floats; in plane ξ, (co, ci) sits at
 // (co/12·Cin + ci)·12 + co%12. winograd_plane_floats is the plane stride.
 size_t winograd_plane_floats(const Conv2dShape& s) {
   return static_cast<size_t>(ceil_div(s.cout, kTile)) * s.cin * kTile;
@@ -276,16 +300,18 @@ size_t winograd_packed_offset(const Conv2dShape& s, int co, int ci) {
 // (0.6 GB in) is memory-bound, not scattered. With a pool the 12-channel tiles are shared out
 // (each tile's output is its own, so the result does not depend on the thread count): session
 // start-up spends most of its time here and in the page faults of the first writes.
-void pack_winograd(const Conv2dShape& s, const float* w, bool tiles12, float* packed, ThreadPool* pool) {
+void pack_winograd(const Conv2dShape& s, WinoTile tile, const float* w, bool tiles12, float* packed,
+                   ThreadPool* pool) {
   const int tiles = ceil_div(s.cout, kTile);
   struct Job {
     const Conv2dShape* s;
+    WinoTile tile;
     const float* w;
     bool tiles12;
     float* packed;
     size_t plane;
     int planes, tiles, chunks;
-  } job{&s, w, tiles12, packed, winograd_plane_floats(s), wino_planes(s), tiles, 1};
+  } job{&s, tile, w, tiles12, packed, winograd_plane_floats(s), wino_planes(s, tile), tiles, 1};
   auto body = [](void* ctx, int chunk, int) {
     const Job& j = *static_cast<const Job*>(ctx);
     const int cin = j.s->cin, cout = j.s->cout;
@@ -296,7 +322,7 @@ void pack_winograd(const Conv2dShape& s, const float* w, bool tiles12, float* pa
         float u[kTile][kMaxPlanes];
         for (int i = 0; i < kTile; ++i) {
           const int co = t * kTile + i;
-          if (co < cout) winograd_u_of(*j.s, j.w, j.tiles12, co, ci, u[i]);
+          if (co < cout) winograd_u_of(*j.s, j.tile, j.w, j.tiles12, co, ci, u[i]);
           else std::fill(u[i], u[i] + kMaxPlanes, 0.0f);
         }
         float* dst = j.packed + winograd_packed_offset(*j.s, t * kTile, ci);
@@ -314,51 +340,53 @@ void pack_winograd(const Conv2dShape& s, const float* w, bool tiles12, float* pa
 
 }  // namespace
 
-void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* packed, ThreadPool* pool) {
-  pack_winograd(s, w, false, packed, pool);
+void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* packed, ThreadPool* pool,
+                               WinoTile tile) {
+  pack_winograd(s, tile, w, false, packed, pool);
 }
 
 void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* tiles12, float* packed,
-                                          ThreadPool* pool) {
-  pack_winograd(s, tiles12, true, packed, pool);
+                                          ThreadPool* pool, WinoTile tile) {
+  pack_winograd(s, tile, tiles12, true, packed, pool);
 }
 
 bool conv_winograd_u_matches(const Conv2dShape& s, const float* w, bool tiles12, const float* packed_u,
-                             int co, int ci) {
+                             int co, int ci, WinoTile tile) {
   if (co < 0 || co >= s.cout || ci < 0 || ci >= s.cin) return false;
   float u[kMaxPlanes];
-  winograd_u_of(s, w, tiles12, co, ci, u);
+  winograd_u_of(s, tile, w, tiles12, co, ci, u);
   const size_t plane = winograd_plane_floats(s);
   const float* p = packed_u + winograd_packed_offset(s, co, ci);
-  for (int xi = 0; xi < wino_planes(s); ++xi)
+  for (int xi = 0; xi < wino_planes(s, tile); ++xi)
     if (std::memcmp(&p[xi * plane], &u[xi], sizeof(float)) != 0) return false;
   return true;
 }
 
-size_t conv2d_winograd_scratch_floats(const Conv2dShape& s, int threads) {
-  const int ntiles = tiles_h(s) * tiles_w(s);
+size_t conv2d_winograd_scratch_floats(const Conv2dShape& s, int threads, WinoTile tile) {
+  const int ntiles = tiles_h(s, tile) * tiles_w(s, tile);
   const int th = std::max(threads, 1);
-  const ScratchLayout l = scratch_layout(s, tile_blocking(ntiles), th);
+  const ScratchLayout l = scratch_layout(s, tile, tile_blocking(ntiles), th);
   return l.shared + static_cast<size_t>(th) * l.total;
 }
 
 void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u, const float* bias,
                      const float* residual, Act act, float slope, float* y, float* scratch,
-                     ThreadPool* pool) {
+                     ThreadPool* pool, WinoTile tile) {
   if (s.h <= 0 || s.w <= 0 || s.cout <= 0) return;
   const UkTable& t = detail::ukernels_for(active_isa());
   const int threads = pool ? pool->threads() : 1;
   WinoJob j{};
   j.t = &t;
   const detail::WinoTransforms tr = detail::winograd_f2x3_transforms_for(t.isa);
-  j.input = s.stride == 2 ? tr.input_s2 : tr.input;
-  j.output = s.stride == 2 ? tr.output_s2 : tr.output;
+  const bool f4 = s.stride == 1 && tile == WinoTile::k4x4;
+  j.input = s.stride == 2 ? tr.input_s2 : f4 ? tr.input_f4 : tr.input;
+  j.output = s.stride == 2 ? tr.output_s2 : f4 ? tr.output_f4 : tr.output;
   j.s = s;
-  j.planes = wino_planes(s);
+  j.planes = wino_planes(s, tile);
   j.oh = s.out_h();
   j.ow = s.out_w();
-  j.th = tiles_h(s);
-  j.tw = tiles_w(s);
+  j.th = tiles_h(s, tile);
+  j.tw = tiles_w(s, tile);
   j.ntiles = j.th * j.tw;
   j.kc = std::min(kKc, std::max(s.cin, 1));
   j.x = x;
@@ -370,7 +398,7 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
   j.y = y;
   j.scratch = scratch;
   j.tbk = tile_blocking(j.ntiles);
-  j.sl = scratch_layout(s, j.tbk, threads);
+  j.sl = scratch_layout(s, tile, j.tbk, threads);
   j.co_tiles = ceil_div(s.cout, kTile);
   j.co_blocks = 1;
   if (s.cin <= 0) {  // no taps: bias and activation only (conv2d_ref's empty sum)

@@ -12,14 +12,17 @@
 namespace osmi::kernels::detail {
 
 inline constexpr int kWinoMaxTb = 96;  // most tiles per block (a tile-row segment is at most this)
-// WinoInput::work, in rows of kWinoMaxTb + 2 floats: the stride-1 and stride-2 input transforms.
+// WinoInput::work, in rows of kWinoMaxTb + 2 floats: the stride-1, stride-2 and F(4x4, 3x3)
+// input transforms.
 inline constexpr int kWinoWorkRows = 16;
 inline constexpr int kWinoS2WorkRows = 28;
+inline constexpr int kWinoF4WorkRows = 48;
 
 // Input transform of tiles [t0, t0 + nt) (row-major over the th x tw tile grid) and the input
 // channels ci0 + [cl0, cl1) of the K block of kc channels from ci0:
 // V[((ξ·P + q)·kc + cl)·16 + l] for block tile 16q + l, P = ⌈nt/16⌉, lanes past nt zero.
-// `work` holds kWinoWorkRows (stride 2: kWinoS2WorkRows) rows of kWinoMaxTb + 2 floats.
+// `work` holds kWinoWorkRows (stride 2: kWinoS2WorkRows, F(4x4, 3x3): kWinoF4WorkRows) rows of
+// kWinoMaxTb + 2 floats.
 struct WinoInput {
   const float* x;  // [cin][h][w]
   int h, w, tw;
@@ -45,13 +48,16 @@ struct WinoOutput {
 
 using WinoInputFn = void (*)(const WinoInput&);
 using WinoOutputFn = void (*)(const WinoOutput&);
-// Stride 1 (F(2x2, 3x3), 16 planes) and stride 2 (the polyphase 5x5 transform of
-// winograd_f2x3s2_transforms_impl.h, 25 planes; WinoOutput's h, w are then the output's size).
+// Stride 1 (F(2x2, 3x3), 16 planes), stride 2 (the polyphase 5x5 transform of
+// winograd_f2x3s2_transforms_impl.h, 25 planes; WinoOutput's h, w are then the output's size)
+// and stride 1 by F(4x4, 3x3) (winograd_f4x3_transforms_impl.h, 36 planes, 4x4 output tiles).
 struct WinoTransforms {
   WinoInputFn input;
   WinoOutputFn output;
   WinoInputFn input_s2;
   WinoOutputFn output_s2;
+  WinoInputFn input_f4;
+  WinoOutputFn output_f4;
 };
 
 WinoTransforms winograd_f2x3_transforms_baseline();

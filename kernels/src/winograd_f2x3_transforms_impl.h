@@ -148,9 +148,10 @@ inline void epilogue_row(const float* __restrict src, float b, float slope, cons
 }
 
 // Aᵀ M A of stride 1 for one tile: M[ξ] at q[ξ·ms + k]; the tile's two output rows into
-// row0/row1 at 2k, 2k + 1.
+// rows[0], rows[1] at 2k, 2k + 1.
 struct F2x3OutputTile {
-  static void apply(const float* __restrict q, size_t ms, int k, float* __restrict row0, float* __restrict row1) {
+  static constexpr int kOut = 2;
+  static void apply(const float* __restrict q, size_t ms, int k, float* const* rows) {
     // S0c = M0c + M1c + M2c, S1c = M1c − M2c − M3c; y[r][0] = Sr0 + Sr1 + Sr2, y[r][1] = Sr1 − Sr2 − Sr3.
     float s0[4], s1[4];
     for (int c = 0; c < 4; ++c) {
@@ -159,6 +160,8 @@ struct F2x3OutputTile {
       s0[c] = m0 + m1 + m2;
       s1[c] = m1 - m2 - m3;
     }
+    float* __restrict row0 = rows[0];
+    float* __restrict row1 = rows[1];
     row0[2 * k] = s0[0] + s0[1] + s0[2];
     row0[2 * k + 1] = s0[1] - s0[2] - s0[3];
     row1[2 * k] = s1[0] + s1[1] + s1[2];
@@ -167,13 +170,17 @@ struct F2x3OutputTile {
 };
 
 // The output transform's walk over channels and tile rows, the per-tile Aᵀ M A from Tile
-// (F2x3OutputTile, or stride 2's), then bias, activation and residual along whole output rows.
+// (F2x3OutputTile, stride 2's or F(4x4, 3x3)'s: Tile::kOut output rows and columns per tile),
+// then bias, activation and residual along whole output rows.
 template <Act A, class Tile>
 void wino_output_act(const WinoOutput& a) {
+  constexpr int kOut = Tile::kOut;
   const int h = a.h, w = a.w, tw = a.tw;
   const size_t hw = static_cast<size_t>(h) * w;
   const size_t ms = a.ms;
-  float row0[2 * kWinoMaxTb], row1[2 * kWinoMaxTb];
+  float buf[kOut][kOut * kWinoMaxTb];
+  float* rows[kOut];
+  for (int r = 0; r < kOut; ++r) rows[r] = buf[r];
   for (int co = a.co0; co < a.co1; ++co) {
     const float* mc = a.m + static_cast<size_t>(co - a.m_co0) * a.tb;
     const float b = a.bias ? a.bias[co] : 0.0f;
@@ -181,11 +188,11 @@ void wino_output_act(const WinoOutput& a) {
     const float* rc = a.res ? a.res + co * hw : nullptr;
     for_each_tile_row(a.t0, a.nt, tw, [&](int ty, int txa, int n) {
       const float* __restrict q = mc + (ty * tw + txa - a.t0);
-      for (int k = 0; k < n; ++k) Tile::apply(q, ms, k, row0, row1);
-      const int xa = 2 * txa, cnt = std::min(2 * (txa + n), w) - xa;
-      for (int r = 0; r < 2 && 2 * ty + r < h; ++r) {
-        const size_t off = static_cast<size_t>(2 * ty + r) * w + xa;
-        epilogue_row<A>(r ? row1 : row0, b, a.slope, rc ? rc + off : nullptr, yc + off, cnt);
+      for (int k = 0; k < n; ++k) Tile::apply(q, ms, k, rows);
+      const int xa = kOut * txa, cnt = std::min(kOut * (txa + n), w) - xa;
+      for (int r = 0; r < kOut && kOut * ty + r < h; ++r) {
+        const size_t off = static_cast<size_t>(kOut * ty + r) * w + xa;
+        epilogue_row<A>(rows[r], b, a.slope, rc ? rc + off : nullptr, yc + off, cnt);
       }
     });
   }

@@ -128,7 +128,8 @@ void wino_s2_input_impl(const WinoInput& a) {
 // WinoOutput for stride 2 (h, w: the output's size): y = Aᵀ M A with Aᵀ = [1 1 0 1 0; 0 1 1 0 1]
 // per tile, in the stride-1 output transform's walk (wino_output_for).
 struct F2x3S2OutputTile {
-  static void apply(const float* __restrict q, size_t ms, int k, float* __restrict row0, float* __restrict row1) {
+  static constexpr int kOut = 2;
+  static void apply(const float* __restrict q, size_t ms, int k, float* const* rows) {
     float s0[5], s1[5];
     for (int c = 0; c < 5; ++c) {
       const float m0 = q[(0 + c) * ms + k], m1 = q[(5 + c) * ms + k], m2 = q[(10 + c) * ms + k];
@@ -136,6 +137,8 @@ struct F2x3S2OutputTile {
       s0[c] = m0 + m1 + m3;
       s1[c] = m1 + m2 + m4;
     }
+    float* __restrict row0 = rows[0];
+    float* __restrict row1 = rows[1];
     row0[2 * k] = s0[0] + s0[1] + s0[3];
     row0[2 * k + 1] = s0[1] + s0[2] + s0[4];
     row1[2 * k] = s1[0] + s1[1] + s1[3];

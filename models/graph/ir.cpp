@@ -22,8 +22,8 @@ uint64_t Tensor::stored_floats() const {
   const uint64_t n = static_cast<uint64_t>(numel());
   if (packing == format::kPackingRowMajor || shape.size() < 2) return n;
   const uint64_t rows = static_cast<uint64_t>(shape[0]), per_row = n / rows;
-  // GemmPanel16: 16-row panels; ConvRowTile12 and WinogradF2x3 ([Cout,Cin,4,4]: 16 planes of
-  // 12-channel tiles, the same count as 12-row tiles of Cin·16): 12.
+  // GemmPanel16: 16-row panels; ConvRowTile12 and the Winograd U ([Cout,Cin,a,a]: a² planes of
+  // 12-channel tiles, the same count as 12-row tiles of Cin·a²): 12.
   const uint64_t tile = packing == format::kPackingGemmPanel16 ? kernels::kGemmNr
                                                                 : kernels::kConvRowTile;
   return (rows + tile - 1) / tile * tile * per_row;

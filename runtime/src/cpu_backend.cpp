@@ -69,7 +69,7 @@ struct FillStep { size_t n; float value; float* y; };
 struct SinkhornStep { int n1, n2; const float *src, *dst; double reg; int max_iter; double tol; bool simd; float* scratch; float* cost; };
 // ---- optimized steps (pool from the backend) ----
 // wino: conv2d_winograd (3x3 stride 1 or 2, w in that stride's Winograd layout), else conv2d_packed.
-struct PConvStep { k::Conv2dShape s; const float *x, *w, *b, *res; k::Act act; float slope; float *y, *scratch; bool wino; };
+struct PConvStep { k::Conv2dShape s; const float *x, *w, *b, *res; k::Act act; float slope; float *y, *scratch; bool wino; k::WinoTile tile; };
 struct PLinearStep { int m, n, kk; const float *x, *w; k::GemmEpilogue ep; float* y; };
 struct PLayerNormStep { int m, n; const float *x, *res, *gamma, *beta; float eps; float* y; };
 struct PGroupNormStep { bool tokens; int rows, cols, groups; const float *x, *gamma, *beta; float eps; float *y, *scratch; };
@@ -129,7 +129,7 @@ void execute(const SinkhornStep& a, ThreadPool*) {
   a.cost[0] = static_cast<float>(r.cost);
 }
 void execute(const PConvStep& a, ThreadPool* pool) {
-  if (a.wino) k::conv2d_winograd(a.s, a.x, a.w, a.b, a.res, a.act, a.slope, a.y, a.scratch, pool);
+  if (a.wino) k::conv2d_winograd(a.s, a.x, a.w, a.b, a.res, a.act, a.slope, a.y, a.scratch, pool, a.tile);
   else k::conv2d_packed(a.s, a.x, a.w, a.b, a.res, a.act, a.slope, a.y, a.scratch, pool);
 }
 void execute(const PLinearStep& a, ThreadPool* pool) {
@@ -187,8 +187,11 @@ struct Floats {
 // when the file has them (osmi-convert --winograd-weights, used in place), else converted here
 // from its first. kUnread: a weight the bound kernel does not read (a Conv2d's weight 0 when its
 // stored U is read; its U when the conv runs another kernel), so it is neither converted nor viewed.
-// kWinogradS2: the stride-2 transform's 25 planes (25/9 of the weight), the same way.
-enum class Layout { kPlain, kGemm, kConv, kWinograd, kWinogradS2, kUnread };
+// kWinogradS2: the stride-2 transform's 25 planes (25/9 of the weight), the same way;
+// kWinogradF4: F(4x4, 3x3)'s 36 planes (4x the weight), where conv_winograd_tile picks it.
+enum class Layout { kPlain, kGemm, kConv, kWinograd, kWinogradS2, kWinogradF4, kUnread };
+bool is_winograd(Layout l) { return l == Layout::kWinograd || l == Layout::kWinogradS2 || l == Layout::kWinogradF4; }
+k::WinoTile tile_of(Layout l) { return l == Layout::kWinogradF4 ? k::WinoTile::k4x4 : k::WinoTile::k2x2; }
 
 class CpuBackend final : public Backend {
  public:
@@ -309,6 +312,7 @@ uint32_t packing_of(Layout l) {
     case Layout::kConv: return format::kPackingConvRowTile12;
     case Layout::kWinograd: return format::kPackingWinogradF2x3;
     case Layout::kWinogradS2: return format::kPackingWinogradF2x3S2;
+    case Layout::kWinogradF4: return format::kPackingWinogradF4x3;
     case Layout::kPlain:
     case Layout::kUnread: break;
   }
@@ -339,17 +343,18 @@ Status CpuBackend::convert(int tensor, Layout layout) {
       fill = [=](float* d) { unpack_gemm_panel16(rows, per_row, src, d); };
     else
       fill = [=](float* d) { unpack_conv_tile12(rows, per_row, src, d); };
-  } else if (layout == Layout::kWinograd || layout == Layout::kWinogradS2) {
+  } else if (is_winograd(layout)) {
     // U = G g Gᵀ from the file's 12-row-tile or row-major [cout][cin][3][3] layout (the
-    // transform depends on the stride only, not on the image size).
+    // transform depends on the stride and tile only, not on the image size).
     const int cin = static_cast<int>(t.shape()->Get(1));
     const k::Conv2dShape cs{cin, 1, 1, static_cast<int>(rows), 3, layout == Layout::kWinogradS2 ? 2 : 1};
-    floats = k::conv_winograd_weight_floats(cs);
+    const k::WinoTile tile = tile_of(layout);
+    floats = k::conv_winograd_weight_floats(cs, tile);
     ThreadPool* pool = pool_;
     if (t.packing() == format::kPackingConvRowTile12) {
-      fill = [=](float* d) { k::pack_conv_weight_winograd_from_tiles(cs, src, d, pool); };
+      fill = [=](float* d) { k::pack_conv_weight_winograd_from_tiles(cs, src, d, pool, tile); };
     } else if (t.packing() == format::kPackingRowMajor) {
-      fill = [=](float* d) { k::pack_conv_weight_winograd(cs, src, d, pool); };
+      fill = [=](float* d) { k::pack_conv_weight_winograd(cs, src, d, pool, tile); };
     } else {
       return Status(StatusCode::kInternal, "weight '" + t.name()->str() + "' has packing " +
                                                std::to_string(t.packing()) + ", cannot transform");
@@ -388,7 +393,14 @@ k::Conv2dShape conv_shape(const Model& m, const fb::Op& op) {
 CpuBackend::ConvWeight CpuBackend::conv_weight(const fb::Op& op) const {
   const k::Conv2dShape s = conv_shape(*model_, op);
   if (!runs_winograd(s)) return {0, Layout::kConv};
-  return {op.weights()->size() == 3 ? 2 : 0, s.stride == 2 ? Layout::kWinogradS2 : Layout::kWinograd};
+  if (s.stride == 2) return {op.weights()->size() == 3 ? 2 : 0, Layout::kWinogradS2};
+  // Stride 1: the file's U in its own tile (check_conv admitted F(2x2) or F(4x4)), else the tile
+  // conv_winograd_tile picks for this feature map, converted.
+  if (op.weights()->size() == 3) {
+    const uint32_t p = model_->graph().tensors()->Get(op.weights()->Get(2))->packing();
+    return {2, p == format::kPackingWinogradF4x3 ? Layout::kWinogradF4 : Layout::kWinograd};
+  }
+  return {0, k::conv_winograd_tile(s) == k::WinoTile::k4x4 ? Layout::kWinogradF4 : Layout::kWinograd};
 }
 
 // Which ops run on packed kernels in optimized mode.
@@ -555,12 +567,13 @@ Step CpuBackend::bind(const fb::Op& op) {
       const auto& o = *op.options_as_Conv2dOptions();
       const k::Conv2dShape s = conv_shape(m, op);
       const ConvWeight cw = conv_weight(op);
-      const bool wino = cw.layout == Layout::kWinograd || cw.layout == Layout::kWinogradS2;
-      float* sc = opt_scratch(op, wino ? k::conv2d_winograd_scratch_floats(s, threads_)
+      const bool wino = is_winograd(cw.layout);
+      const k::WinoTile tile = tile_of(cw.layout);
+      float* sc = opt_scratch(op, wino ? k::conv2d_winograd_scratch_floats(s, threads_, tile)
                                        : k::conv2d_scratch_floats(s, threads_), &extra);
       return Step{PConvStep{s, in(op, 0), view(op.weights()->Get(cw.slot), cw.layout), w(op, 1),
                             opt_in(op, o.has_residual(), 1), static_cast<k::Act>(o.activation()),
-                            o.negative_slope(), out(op), sc, wino},
+                            o.negative_slope(), out(op), sc, wino, tile},
                   stage, extra};
     }
     case fb::OpOptions::LinearOptions: {

@@ -56,6 +56,7 @@ Status check_tensor(const fb::Tensor& t, uint64_t data_size, const fb::MemoryPla
                      (t.packing() == format::kPackingConvRowTile12   ? "4"
                       : t.packing() == format::kPackingWinogradF2x3   ? "4 ending 4x4"
                       : t.packing() == format::kPackingWinogradF2x3S2 ? "4 ending 5x5"
+                      : t.packing() == format::kPackingWinogradF4x3   ? "4 ending 6x6"
                                                                      : ">= 2") +
                      " and a packed size below 2^62 bytes; its shape is " +
                      shape_text(shape_of(t)));
@@ -226,6 +227,7 @@ const char* packing_name(uint32_t packing) {
     case format::kPackingConvRowTile12: return "ConvRowTile12";
     case format::kPackingWinogradF2x3: return "WinogradF2x3";
     case format::kPackingWinogradF2x3S2: return "WinogradF2x3S2";
+    case format::kPackingWinogradF4x3: return "WinogradF4x3";
     default: return "unknown";
   }
 }
@@ -234,8 +236,9 @@ bool packed_weight_bytes(uint32_t packing, const std::vector<int64_t>& shape, ui
   uint64_t tile = 0;
   if (packing == format::kPackingGemmPanel16 && shape.size() >= 2) tile = 16;
   if (packing == format::kPackingConvRowTile12 && shape.size() == 4) tile = 12;
-  if (packing == format::kPackingWinogradF2x3 && shape.size() == 4 && shape[2] == 4 && shape[3] == 4) tile = 12;
-  if (packing == format::kPackingWinogradF2x3S2 && shape.size() == 4 && shape[2] == 5 && shape[3] == 5) tile = 12;
+  // Winograd U: planes of 12-channel tiles, the same count as 12-row tiles of Cin·side².
+  const int side = format::winograd_packing_patch(packing);
+  if (side && shape.size() == 4 && shape[2] == side && shape[3] == side) tile = 12;
   if (packing == format::kPackingRowMajor) tile = 1;
   if (tile == 0 || shape.empty()) return false;
   uint64_t per_row = 1;

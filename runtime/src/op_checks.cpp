@@ -214,7 +214,7 @@ Status check_packings(const OpChecker& c) {
                     std::to_string(p) + " (" + packing_name(p) + "), but this op reads it as " +
                     (std::find(slots.begin(), slots.end(), i) != slots.end()
                          ? std::string(packing_name(packed_id)) + " or RowMajor"
-                     : conv && i == 2 ? std::string("WinogradF2x3 or WinogradF2x3S2")
+                     : conv && i == 2 ? std::string("WinogradF2x3, WinogradF2x3S2 or WinogradF4x3")
                                       : std::string("RowMajor")));
     }
   }
@@ -246,12 +246,14 @@ Status check_conv(const OpChecker& c, const fb::Conv2dOptions& o) {
                     std::to_string(k) + "x" + std::to_string(k) + " stride-" + std::to_string(s) +
                     " conv; Winograd F(2x2, 3x3) needs 3x3 stride 1 or 2");
     }
-    if (c.packing(c.w(2)) != want) {
-      return c.fail("weight 2 " + c.name(c.w(2)) + " has packing " + std::to_string(c.packing(c.w(2))) +
-                    " (" + packing_name(c.packing(c.w(2))) + "); the third weight of a stride-" +
-                    std::to_string(s) + " Conv2d must be " + packing_name(want));
+    const uint32_t p = c.packing(c.w(2));
+    if (!format::winograd_packing_fits_stride(p, static_cast<int>(s))) {
+      return c.fail("weight 2 " + c.name(c.w(2)) + " has packing " + std::to_string(p) + " (" +
+                    packing_name(p) + "); the third weight of a stride-" + std::to_string(s) +
+                    " Conv2d must be " + packing_name(want) +
+                    (s == 1 ? std::string(" or ") + packing_name(format::kPackingWinogradF4x3) : std::string()));
     }
-    const int64_t a = kernels::conv_winograd_patch(static_cast<int>(s));
+    const int64_t a = format::winograd_packing_patch(p);
     OSMI_RETURN_IF_ERROR(c.expect_w(2, {cout, x[0], a, a}));
   }
   const int64_t ho = (x[1] + 2 * (k / 2) - k) / s + 1, wo = (x[2] + 2 * (k / 2) - k) / s + 1;

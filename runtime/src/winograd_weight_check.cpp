@@ -27,6 +27,8 @@ Status check_winograd_weights(const fb::Model& m, const unsigned char* data) {
     const int cout = static_cast<int>(w.shape()->Get(0)), cin = static_cast<int>(w.shape()->Get(1));
     // check_conv matched the U's packing to the op's stride before this runs.
     const int stride = u.packing() == format::kPackingWinogradF2x3S2 ? 2 : 1;
+    const kernels::WinoTile tile =
+        u.packing() == format::kPackingWinogradF4x3 ? kernels::WinoTile::k4x4 : kernels::WinoTile::k2x2;
     const kernels::Conv2dShape cs{cin, 1, 1, cout, 3, stride};
     const bool tiles12 = w.packing() == format::kPackingConvRowTile12;
     const float* wp = reinterpret_cast<const float*>(data + w.offset());
@@ -38,7 +40,7 @@ Status check_winograd_weights(const fb::Model& m, const unsigned char* data) {
     };
     const int fixed[][2] = {{0, 0}, {cout - 1, cin - 1}, {cout - 1, 0}, {0, cin - 1}, {cout / 2, cin / 2}};
     auto check = [&](int co, int ci) -> Status {
-      if (kernels::conv_winograd_u_matches(cs, wp, tiles12, up, co, ci)) return Status::Ok();
+      if (kernels::conv_winograd_u_matches(cs, wp, tiles12, up, co, ci, tile)) return Status::Ok();
       return Status(StatusCode::kInvalidModel,
                     op_label(m, static_cast<int>(i)) + ": weight 2 '" + u.name()->str() +
                         "' is not the Winograd transform of weight 0 '" + w.name()->str() +

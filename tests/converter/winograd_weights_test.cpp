@@ -30,14 +30,15 @@ namespace {
 namespace fs = std::filesystem;
 
 TEST(WinogradWeights, StoredExactlyWhereTheRuntimeRunsWinograd) {
-  const graph::ModelConfig c = testing::load_named_config("tiny");
+  for (const char* config : {"tiny", "paper"}) {
+  const graph::ModelConfig c = testing::load_named_config(config);
   graph::Graph g;
   ASSERT_TRUE(graph::build_osmi3d_graph(c, nullptr, &g).ok());  // shapes only
   const size_t tensors_before = g.tensors.size();
   int added = 0;
   ASSERT_TRUE(add_winograd_weights(&g, &added).ok());
   ASSERT_TRUE(pack_weights(&g).ok());
-  int want = 0, stride2 = 0, thin = 0, wide_stride2 = 0;
+  int want = 0, stride2 = 0, thin = 0, wide_stride2 = 0, f4 = 0;
   for (const graph::Op& op : g.ops) {
     if (!std::holds_alternative<graph::Conv2dOpts>(op.options)) continue;
     const kernels::Conv2dShape s = conv_shape(g, op);
@@ -52,26 +53,45 @@ TEST(WinogradWeights, StoredExactlyWhereTheRuntimeRunsWinograd) {
     const graph::Tensor& u = g.tensors[op.weights[2]];
     EXPECT_EQ(u.name, g.tensors[op.weights[0]].name + ".winograd_u");
     EXPECT_EQ(u.kind, graph::TensorKind::Weight);
-    const int64_t patch = s.stride == 2 ? 5 : 4;
+    // F(4x4, 3x3) on stride-1 maps of >= 64 4x4 tiles (conv_winograd_tile), else F(2x2, 3x3).
+    const bool four = s.stride == 1 && ((s.h + 3) / 4) * ((s.w + 3) / 4) >= 64;
+    EXPECT_EQ(kernels::conv_winograd_tile(s) == kernels::WinoTile::k4x4, four) << op.name;
+    const int64_t patch = s.stride == 2 ? 5 : four ? 6 : 4;
     EXPECT_EQ(u.shape, (std::vector<int64_t>{s.cout, s.cin, patch, patch})) << op.name;
-    EXPECT_EQ(u.packing, s.stride == 2 ? format::kPackingWinogradF2x3S2 : format::kPackingWinogradF2x3) << op.name;
+    EXPECT_EQ(u.packing, s.stride == 2 ? format::kPackingWinogradF2x3S2
+                         : four        ? format::kPackingWinogradF4x3
+                                       : format::kPackingWinogradF2x3)
+        << op.name;
     wide_stride2 += s.stride == 2;
-    EXPECT_EQ(u.stored_floats(), kernels::conv_winograd_weight_floats(s)) << op.name;
+    f4 += four;
+    EXPECT_EQ(u.stored_floats(), kernels::conv_winograd_weight_floats(s, kernels::conv_winograd_tile(s))) << op.name;
     EXPECT_EQ(g.tensors[op.weights[0]].packing, format::kPackingConvRowTile12) << op.name;
   }
   EXPECT_EQ(added, want);
   EXPECT_EQ(g.tensors.size(), tensors_before + static_cast<size_t>(want));
   EXPECT_GE(want, 8);     // the tiny DarkNets' and fusions' deeper 3x3 convs
-  EXPECT_GE(stride2, 8);  // the narrow down-sampling convs keep two weights
+  EXPECT_GE(stride2, 4);  // the narrow down-sampling convs keep two weights (dn1, dn3 at least)
   EXPECT_GE(thin, 1);     // and so do 3x3 convs on fewer than 16 channels (direct is faster)
+  if (std::string(config) == "paper") {
+    // Per DarkNet, 1 + 2 + 8 + 8 residual 3x3 convs from 240x320 to 30x40, and the fusion's
+    // 30x40 conv(s); the 15x20 stage keeps F(2x2, 3x3).
+    EXPECT_GE(f4, 2 * 19) << config;
+    EXPECT_GE(wide_stride2, 6) << config;  // dn5, dn7, dn9 of both DarkNets
+  }
+  }
 }
 
-// Stride 1 on 17 input channels, and stride 2 on 130 (>= 128: where it pays), each with
-// cout 26: not a multiple of 12, so the last tile has zero rows.
+// Stride 1 on 17 input channels (a 6x5 map: F(2x2, 3x3); 32x33: F(4x4, 3x3)), and stride 2 on
+// 130 (>= 128: where it pays), each with cout 26: not a multiple of 12, so the last tile has
+// zero rows.
 TEST(WinogradWeights, DataIsTheKernelsTransformBitForBit) {
-  for (const int stride : {1, 2}) {
-  const int cin = stride == 2 ? 130 : 17, h = stride == 2 ? 11 : 6, wd = stride == 2 ? 9 : 5;
+  struct Case {
+    int stride, cin, h, wd;
+  };
+  for (const auto& [stride, cin, h, wd] : {Case{1, 17, 6, 5}, Case{2, 130, 11, 9}, Case{1, 17, 32, 33}}) {
   const kernels::Conv2dShape cs{cin, h, wd, 26, 3, stride};
+  const kernels::WinoTile tile = kernels::conv_winograd_tile(cs);
+  EXPECT_EQ(tile == kernels::WinoTile::k4x4, h == 32);
   graph::Graph g;
   g.has_weight_data = true;
   auto add = [&](std::string n, graph::TensorKind k, std::vector<int64_t> s, uint32_t seed) {
@@ -91,8 +111,8 @@ TEST(WinogradWeights, DataIsTheKernelsTransformBitForBit) {
   int added = 0;
   ASSERT_TRUE(add_winograd_weights(&g, &added).ok());
   ASSERT_EQ(added, 1) << "stride " << stride;
-  std::vector<float> want(kernels::conv_winograd_weight_floats(cs), -1.0f);
-  kernels::pack_conv_weight_winograd(cs, raw.data(), want.data());
+  std::vector<float> want(kernels::conv_winograd_weight_floats(cs, tile), -1.0f);
+  kernels::pack_conv_weight_winograd(cs, raw.data(), want.data(), nullptr, tile);
   const graph::Tensor& u = g.tensors[g.ops[0].weights[2]];
   ASSERT_EQ(u.data.size(), want.size());
   EXPECT_EQ(std::memcmp(u.data.data(), want.data(), want.size() * sizeof(float)), 0);
@@ -100,14 +120,14 @@ TEST(WinogradWeights, DataIsTheKernelsTransformBitForBit) {
   ASSERT_TRUE(pack_weights(&g).ok());
   for (int co = 0; co < 26; ++co)
     for (int ci = 0; ci < cin; ++ci) {
-      EXPECT_TRUE(kernels::conv_winograd_u_matches(cs, raw.data(), false, u.data.data(), co, ci));
-      EXPECT_TRUE(kernels::conv_winograd_u_matches(cs, g.tensors[w].data.data(), true, u.data.data(), co, ci));
+      EXPECT_TRUE(kernels::conv_winograd_u_matches(cs, raw.data(), false, u.data.data(), co, ci, tile));
+      EXPECT_TRUE(kernels::conv_winograd_u_matches(cs, g.tensors[w].data.data(), true, u.data.data(), co, ci, tile));
     }
   std::vector<float> bad = u.data;
   bad[5 * (3 * cin * 12) + (1 * cin + 4) * 12 + 2] += 1e-3f;  // plane ξ = 5, tile 1, ci 4, row 2
-  EXPECT_FALSE(kernels::conv_winograd_u_matches(cs, raw.data(), false, bad.data(), 14, 4));
-  EXPECT_TRUE(kernels::conv_winograd_u_matches(cs, raw.data(), false, bad.data(), 14, 5));
-  EXPECT_FALSE(kernels::conv_winograd_u_matches(cs, raw.data(), false, u.data.data(), 26, 0));  // out of range
+  EXPECT_FALSE(kernels::conv_winograd_u_matches(cs, raw.data(), false, bad.data(), 14, 4, tile));
+  EXPECT_TRUE(kernels::conv_winograd_u_matches(cs, raw.data(), false, bad.data(), 14, 5, tile));
+  EXPECT_FALSE(kernels::conv_winograd_u_matches(cs, raw.data(), false, u.data.data(), 26, 0, tile));  // out of range
   // A second pass adds nothing: every Winograd conv already has its U.
   ASSERT_TRUE(add_winograd_weights(&g, &added).ok());
   EXPECT_EQ(added, 0);

@@ -6,10 +6,13 @@
 // additions. With the absolute transforms Ua = |G| |g| |G|ᵀ, Va = |Bᵀ| |d| |B| and
 // S = Σ_ξ |A|-weight(ξ) · Σ_ci Ua_ξ · Va_ξ (everything the rounded sums touch), each step errs by
 // at most (its length)·u·S to first order, so we allow
-//   |y − ref| <= 2·(cin + 10)·u·S + 2u·(|ref| + |bias| + |residual|) + 1e-30
-// (factor 2 as in conv2d_packed_test: the scalar path rounds product and sum separately).
+//   |y − ref| <= 2·(cin + n_t)·u·S + 2u·(|ref| + |bias| + |residual|) + 1e-30
+// (factor 2 as in conv2d_packed_test: the scalar path rounds product and sum separately), n_t
+// the transforms' rounding steps: 10 for F(2x2, 3x3) and its stride-2 form (3 input, 4 output,
+// U once, with margin), 20 for F(4x4, 3x3) (two passes of up to 4 operations each way).
 // S ≥ Σ|w·x|, so this is looser than the direct convolution's bound by the transforms' growth
-// (≤ 4x here), which is what Winograd costs in accuracy.
+// (≤ 4x for F(2x2, 3x3); F(4x4, 3x3)'s coefficients up to 8 and 5 grow it by up to ~100x in
+// the worst case, about 10x on random data), which is what Winograd costs in accuracy.
 // Also: the weight transform against hand values, output and scratch canaries, and
 // bit-identical results for 1, 2 and 3 threads.
 #include <gtest/gtest.h>
@@ -38,23 +41,40 @@ using osmi::test::IsaGuard;
 constexpr float kCanary = -4321.25f;
 
 // The transforms, written out as matrices (the kernel's are hand-expanded expressions): the
-// patch of a 2x2 output tile is alpha x alpha input samples from (step·ty − 1, step·tx − 1).
+// patch of an out x out output tile is alpha x alpha input samples from (step·ty − 1, step·tx − 1).
 struct Transform {
-  int alpha, step;
-  double g[5][3], bt[5][5], at[2][5];
+  int alpha, step, out, steps;  // steps: n_t of the bound above
+  double g[6][3], bt[6][6], at[4][6];
 };
 // Stride 1, Lavin & Gray's F(2x2, 3x3).
-const Transform kF2x3{4, 2,
+const Transform kF2x3{4, 2, 2, 10,
                       {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}},
                       {{1, 0, -1, 0}, {0, 1, 1, 0}, {0, -1, 1, 0}, {0, 1, 0, -1}},
                       {{1, 1, 1, 0}, {0, 1, -1, -1}}};
 // Stride 2: the odd samples of d = x(−1..3) through F(2, 2) with taps (w0, w2), the even ones
 // times w1 (conv_winograd.h).
-const Transform kF2x3S2{5, 4,
+const Transform kF2x3S2{5, 4, 2, 10,
                         {{1, 0, 0}, {1, 0, 1}, {0, 0, 1}, {0, 1, 0}, {0, 1, 0}},
                         {{1, 0, -1, 0, 0}, {0, 0, 1, 0, 0}, {0, 0, -1, 0, 1}, {0, 1, 0, 0, 0}, {0, 0, 0, 1, 0}},
                         {{1, 1, 0, 1, 0}, {0, 1, 1, 0, 1}}};
-const Transform& transform_of(const k::Conv2dShape& s) { return s.stride == 2 ? kF2x3S2 : kF2x3; }
+// Stride 1, F(4x4, 3x3) at the points 0, ±1, ±2, ∞ (Lavin & Gray's, as in wincnn).
+const Transform kF4x3{6, 4, 4, 20,
+                      {{0.25, 0, 0},
+                       {-1.0 / 6, -1.0 / 6, -1.0 / 6},
+                       {-1.0 / 6, 1.0 / 6, -1.0 / 6},
+                       {1.0 / 24, 1.0 / 12, 1.0 / 6},
+                       {1.0 / 24, -1.0 / 12, 1.0 / 6},
+                       {0, 0, 1}},
+                      {{4, 0, -5, 0, 1, 0},
+                       {0, -4, -4, 1, 1, 0},
+                       {0, 4, -4, -1, 1, 0},
+                       {0, -2, -1, 2, 1, 0},
+                       {0, 2, -1, -2, 1, 0},
+                       {0, 4, 0, -5, 0, 1}},
+                      {{1, 1, 1, 1, 1, 0}, {0, 1, -1, 2, -2, 0}, {0, 1, 1, 4, 4, 0}, {0, 1, -1, 8, -8, 1}}};
+const Transform& transform_of(const k::Conv2dShape& s, k::WinoTile tile) {
+  return s.stride == 2 ? kF2x3S2 : tile == k::WinoTile::k4x4 ? kF4x3 : kF2x3;
+}
 
 // |G| |g| |G|ᵀ for one 3x3 kernel, ua[alpha·r + c].
 void abs_u(const Transform& t, const float* g, double* ua) {
@@ -71,12 +91,14 @@ struct Case {
   k::Conv2dShape s;
   k::Act act;
   bool bias, residual;
+  k::WinoTile tile = k::WinoTile::k2x2;
 };
 
 void check(const Case& c, k::ThreadPool* pool) {
   const k::Conv2dShape& s = c.s;
-  ASSERT_TRUE(k::conv_winograd_applies(s));
-  const Transform& tf = transform_of(s);
+  const k::WinoTile tile = c.tile;
+  ASSERT_TRUE(k::conv_winograd_applies(s, tile));
+  const Transform& tf = transform_of(s, tile);
   const int h = s.h, w = s.w, oh = s.out_h(), ow = s.out_w();
   const size_t hw = size_t(h) * w, ohw = size_t(oh) * ow;
   const int al = tf.alpha, planes = al * al;
@@ -84,27 +106,27 @@ void check(const Case& c, k::ThreadPool* pool) {
   auto wt = rnd(size_t(s.cout) * s.cin * 9, 12 + s.cout);
   auto b = rnd(s.cout, 13);
   auto r = rnd(size_t(s.cout) * ohw, 14);
-  std::vector<float> packed(k::conv_winograd_weight_floats(s));
-  k::pack_conv_weight_winograd(s, wt.data(), packed.data());
+  std::vector<float> packed(k::conv_winograd_weight_floats(s, tile));
+  k::pack_conv_weight_winograd(s, wt.data(), packed.data(), nullptr, tile);
   const int threads = pool ? pool->threads() : 1;
-  const size_t sn = k::conv2d_winograd_scratch_floats(s, threads);
+  const size_t sn = k::conv2d_winograd_scratch_floats(s, threads, tile);
   std::vector<float> scratch(sn + 64, kCanary);
   const size_t yn = size_t(s.cout) * ohw;
   std::vector<float> y(yn + 64, kCanary), ref(yn);
   const float* bias = c.bias ? b.data() : nullptr;
   const float* res = c.residual ? r.data() : nullptr;
-  k::conv2d_winograd(s, x.data(), packed.data(), bias, res, c.act, 0.1f, y.data(), scratch.data(), pool);
+  k::conv2d_winograd(s, x.data(), packed.data(), bias, res, c.act, 0.1f, y.data(), scratch.data(), pool, tile);
   k::conv2d_ref(s, x.data(), wt.data(), bias, res, c.act, 0.1f, ref.data());
   for (size_t i = sn; i < scratch.size(); ++i) ASSERT_EQ(scratch[i], kCanary) << "scratch overrun";
   for (size_t i = yn; i < y.size(); ++i) ASSERT_EQ(y[i], kCanary) << "output overrun";
 
   // Va for every (ci, tile), Ua for every (co, ci).
-  const int th = (oh + 1) / 2, tw = (ow + 1) / 2;
+  const int to = tf.out, th = (oh + to - 1) / to, tw = (ow + to - 1) / to;
   std::vector<double> va(size_t(s.cin) * th * tw * planes), ua(size_t(s.cout) * s.cin * planes);
   for (int ci = 0; ci < s.cin; ++ci)
     for (int ty = 0; ty < th; ++ty)
       for (int tx = 0; tx < tw; ++tx) {
-        double d[5][5];
+        double d[6][6];
         for (int i = 0; i < al; ++i)
           for (int j = 0; j < al; ++j) {
             const int iy = tf.step * ty - 1 + i, ix = tf.step * tx - 1 + j;
@@ -128,7 +150,7 @@ void check(const Case& c, k::ThreadPool* pool) {
   for (int o = 0; o < s.cout; ++o)
     for (int oy = 0; oy < oh; ++oy)
       for (int ox = 0; ox < ow; ++ox) {
-        const int ty = oy / 2, tx = ox / 2, a = oy % 2, bb = ox % 2;
+        const int ty = oy / to, tx = ox / to, a = oy % to, bb = ox % to;
         double sum = 0;
         for (int xi = 0; xi < planes; ++xi) {
           const double coef = std::fabs(tf.at[a][xi / al]) * std::fabs(tf.at[bb][xi % al]);
@@ -140,11 +162,11 @@ void check(const Case& c, k::ThreadPool* pool) {
         }
         const size_t idx = (size_t(o) * oh + oy) * ow + ox;
         const double rv = ref[idx], got = y[idx];
-        const double tol = 2.0 * (s.cin + 10) * u * sum +
+        const double tol = 2.0 * (s.cin + tf.steps) * u * sum +
                            2 * u * (std::fabs(rv) + (c.bias ? std::fabs(b[o]) : 0) +
                                     (c.residual ? std::fabs(r[idx]) : 0)) + 1e-30;
         if (!(std::fabs(got - rv) <= tol) && bad++ < 5)
-          ADD_FAILURE() << k::isa_name(k::active_isa()) << " stride " << s.stride << " cin" << s.cin << " " << h << "x" << w
+          ADD_FAILURE() << k::isa_name(k::active_isa()) << " stride " << s.stride << " tile " << to << " cin" << s.cin << " " << h << "x" << w
                         << " cout" << s.cout << " at [" << o << "][" << oy << "][" << ox << "] got "
                         << got << " ref " << rv << " tol " << tol;
       }
@@ -179,6 +201,19 @@ const Case kCases[] = {
     {{10, 60, 75, 37, 3, 2}, k::Act::LeakyReLU, true, true},    // 15 x 19 tiles: 5 blocks
     {{20, 17, 26, 200, 3, 2}, k::Act::LeakyReLU, true, true},   // cout 200: two M passes
     {{257, 9, 11, 13, 3, 2}, k::Act::LeakyReLU, true, false},   // three K blocks
+    // F(4x4, 3x3): every h, w mod 4 (partial last tile rows / columns), a 1x1 input, one tile
+    // row, tile blocks spanning tile rows and several blocks, K blocks, cout past 192.
+    {{3, 13, 17, 5, 3, 1}, k::Act::LeakyReLU, true, false, k::WinoTile::k4x4},
+    {{1, 1, 1, 1, 3, 1}, k::Act::None, true, true, k::WinoTile::k4x4},
+    {{2, 2, 3, 3, 3, 1}, k::Act::ReLU, false, true, k::WinoTile::k4x4},
+    {{4, 4, 5, 7, 3, 1}, k::Act::LeakyReLU, true, true, k::WinoTile::k4x4},
+    {{5, 6, 7, 13, 3, 1}, k::Act::Sigmoid, true, true, k::WinoTile::k4x4},
+    {{8, 3, 80, 16, 3, 1}, k::Act::None, true, false, k::WinoTile::k4x4},        // 20 tiles in one row
+    {{61, 22, 41, 24, 3, 1}, k::Act::LeakyReLU, true, true, k::WinoTile::k4x4},  // 6 x 11 tiles
+    {{130, 30, 40, 26, 3, 1}, k::Act::LeakyReLU, true, true, k::WinoTile::k4x4}, // 8 x 10, cin > 128
+    {{10, 60, 78, 37, 3, 1}, k::Act::LeakyReLU, true, true, k::WinoTile::k4x4},  // 15 x 20: 5 blocks
+    {{20, 17, 26, 200, 3, 1}, k::Act::LeakyReLU, true, true, k::WinoTile::k4x4}, // two M passes
+    {{257, 9, 11, 13, 3, 1}, k::Act::LeakyReLU, true, false, k::WinoTile::k4x4}, // three K blocks
 };
 
 }  // namespace
@@ -234,6 +269,30 @@ TEST(Conv2dWinograd, StrideTwoWeightTransformIsGgGtInTiles) {
         }
 }
 
+TEST(Conv2dWinograd, FourByFourWeightTransformIsGgGtInTiles) {
+  // One kernel, all ones: G g Gᵀ = (G 1)(G 1)ᵀ with G·[1 1 1] = [¼, −½, −⅙, 7⁄24, ⅛, 1].
+  const k::Conv2dShape s{2, 8, 8, 14, 3, 1};
+  const auto f4 = k::WinoTile::k4x4;
+  std::vector<float> w(14 * 2 * 9, 0.0f);
+  for (int i = 0; i < 9; ++i) w[(13 * 2 + 1) * 9 + i] = 1.0f;  // co 13, ci 1
+  ASSERT_EQ(k::conv_winograd_weight_floats(s, f4), size_t(36 * 24 * 2));
+  ASSERT_EQ(k::conv_winograd_patch(1, f4), 6);
+  std::vector<float> p(k::conv_winograd_weight_floats(s, f4), -1);
+  k::pack_conv_weight_winograd(s, w.data(), p.data(), nullptr, f4);
+  const double gv[6] = {0.25, -0.5, -1.0 / 6, 7.0 / 24, 0.125, 1};
+  for (int xi = 0; xi < 36; ++xi)
+    for (int t = 0; t < 2; ++t)
+      for (int ci = 0; ci < 2; ++ci)
+        for (int i = 0; i < 12; ++i) {
+          const int co = 12 * t + i;
+          const float want = co == 13 && ci == 1 ? float(gv[xi / 6] * gv[xi % 6]) : 0.0f;
+          EXPECT_EQ(p[((xi * 2 + t) * 2 + ci) * 12 + i], want) << xi << " " << co << " " << ci;
+        }
+  // F(4x4, 3x3) is a stride-1 transform only.
+  EXPECT_FALSE(k::conv_winograd_applies({4, 8, 8, 4, 3, 2}, f4));
+  EXPECT_TRUE(k::conv_winograd_applies({4, 8, 8, 4, 3, 1}, f4));
+}
+
 TEST(Conv2dWinograd, EveryIsaMatchesReference) {
   for (k::Isa isa : runnable_isas()) {
     IsaGuard guard(isa);
@@ -252,25 +311,32 @@ TEST(Conv2dWinograd, EveryIsaMatchesReferenceThreaded) {
 TEST(Conv2dWinograd, ResultIsBitIdenticalForAnyThreadCount) {
   // 180 tiles: 2 tile blocks; and 80 tiles: one block whose V the threads transform together
   // (shared), over 2 K blocks.
-  // The same tile grids at stride 2.
-  for (const k::Conv2dShape& s : {k::Conv2dShape{140, 23, 29, 50, 3, 1}, k::Conv2dShape{300, 15, 20, 40, 3, 1},
-                                  k::Conv2dShape{140, 45, 57, 50, 3, 2}, k::Conv2dShape{300, 30, 40, 40, 3, 2}}) {
+  // The same tile grids at stride 2 and by F(4x4, 3x3).
+  struct Grid {
+    k::Conv2dShape s;
+    k::WinoTile tile;
+  };
+  const auto f2 = k::WinoTile::k2x2, f4 = k::WinoTile::k4x4;
+  for (const auto& [s, tile] : {Grid{{140, 23, 29, 50, 3, 1}, f2}, Grid{{300, 15, 20, 40, 3, 1}, f2},
+                                Grid{{140, 45, 57, 50, 3, 2}, f2}, Grid{{300, 30, 40, 40, 3, 2}, f2},
+                                Grid{{140, 45, 57, 50, 3, 1}, f4}, Grid{{300, 30, 40, 40, 3, 1}, f4}}) {
   auto x = rnd(size_t(s.cin) * s.h * s.w, 7), w = rnd(size_t(s.cout) * s.cin * 9, 8), b = rnd(s.cout, 9);
-  std::vector<float> packed(k::conv_winograd_weight_floats(s));
-  k::pack_conv_weight_winograd(s, w.data(), packed.data());
+  std::vector<float> packed(k::conv_winograd_weight_floats(s, tile));
+  k::pack_conv_weight_winograd(s, w.data(), packed.data(), nullptr, tile);
   const size_t yn = size_t(s.cout) * s.out_h() * s.out_w();
   for (k::Isa isa : runnable_isas()) {
     IsaGuard guard(isa);
-    std::vector<float> y0(yn), scratch0(k::conv2d_winograd_scratch_floats(s, 1));
+    std::vector<float> y0(yn), scratch0(k::conv2d_winograd_scratch_floats(s, 1, tile));
     k::conv2d_winograd(s, x.data(), packed.data(), b.data(), nullptr, k::Act::LeakyReLU, 0.1f,
-                       y0.data(), scratch0.data(), nullptr);
+                       y0.data(), scratch0.data(), nullptr, tile);
     for (int threads : {1, 2, 3}) {
       k::ThreadPool pool({threads, 20});
-      std::vector<float> y(yn), scratch(k::conv2d_winograd_scratch_floats(s, threads));
+      std::vector<float> y(yn), scratch(k::conv2d_winograd_scratch_floats(s, threads, tile));
       k::conv2d_winograd(s, x.data(), packed.data(), b.data(), nullptr, k::Act::LeakyReLU, 0.1f,
-                         y.data(), scratch.data(), &pool);
+                         y.data(), scratch.data(), &pool, tile);
       EXPECT_EQ(std::memcmp(y.data(), y0.data(), yn * sizeof(float)), 0)
-          << k::isa_name(isa) << " threads " << threads << " cin " << s.cin << " stride " << s.stride;
+          << k::isa_name(isa) << " threads " << threads << " cin " << s.cin << " stride " << s.stride
+          << (tile == f4 ? " F(4x4, 3x3)" : "");
     }
   }
   }
@@ -281,10 +347,19 @@ TEST(Conv2dWinograd, TransformFromRowTilesEqualsFromRowMajor) {
   auto w = rnd(size_t(s.cout) * s.cin * 9, 21);
   std::vector<float> tiles(k::conv_weight_floats(s));
   k::pack_conv_weight(s, w.data(), tiles.data());
-  std::vector<float> a(k::conv_winograd_weight_floats(s), 1.0f), b(a.size(), 2.0f);
-  k::pack_conv_weight_winograd(s, w.data(), a.data());
-  k::pack_conv_weight_winograd_from_tiles(s, tiles.data(), b.data());
-  EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(float)), 0);
+  for (k::WinoTile tile : {k::WinoTile::k2x2, k::WinoTile::k4x4}) {
+    std::vector<float> a(k::conv_winograd_weight_floats(s, tile), 1.0f), b(a.size(), 2.0f);
+    k::pack_conv_weight_winograd(s, w.data(), a.data(), nullptr, tile);
+    k::pack_conv_weight_winograd_from_tiles(s, tiles.data(), b.data(), nullptr, tile);
+    EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(float)), 0);
+    for (int co : {0, 13, 28})
+      EXPECT_TRUE(k::conv_winograd_u_matches(s, w.data(), false, a.data(), co, 6, tile)) << co;
+  }
+  // A U of the other tile does not pass for this one.
+  std::vector<float> u2(k::conv_winograd_weight_floats(s));
+  k::pack_conv_weight_winograd(s, w.data(), u2.data());
+  u2.resize(k::conv_winograd_weight_floats(s, k::WinoTile::k4x4), 0.0f);
+  EXPECT_FALSE(k::conv_winograd_u_matches(s, w.data(), false, u2.data(), 13, 6, k::WinoTile::k4x4));
 }
 
 // The session packs U on its pool (start-up time): any thread count and chunking must write the

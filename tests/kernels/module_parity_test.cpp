@@ -168,18 +168,20 @@ TEST(ModuleParity, Conv2dBatchNormLeakyReluWithBnFoldedHere) {
     k::conv2d_ref(s, x.data(), w.data(), bias.data(), nullptr, k::Act::LeakyReLU,
                   float(g.d("slope")), y.data());
     expect_close(g, y, ref);
-    // The runtime's default for 3x3 stride 1, Winograd F(2x2, 3x3), against PyTorch at the same
+    // The runtime's Winograd paths for 3x3 (F(2x2, 3x3) and its stride-2 form, and F(4x4, 3x3)
+    // at stride 1, which the runtime runs on wide feature maps) against PyTorch at the same
     // per-module tolerance, on every ISA this CPU runs.
-    if (k::conv_winograd_applies(s)) {
-      std::vector<float> u(k::conv_winograd_weight_floats(s));
-      k::pack_conv_weight_winograd(s, w.data(), u.data());
-      std::vector<float> scratch(k::conv2d_winograd_scratch_floats(s, 1));
+    for (const k::WinoTile tile : {k::WinoTile::k2x2, k::WinoTile::k4x4}) {
+      if (!k::conv_winograd_applies(s, tile)) continue;
+      std::vector<float> u(k::conv_winograd_weight_floats(s, tile));
+      k::pack_conv_weight_winograd(s, w.data(), u.data(), nullptr, tile);
+      std::vector<float> scratch(k::conv2d_winograd_scratch_floats(s, 1, tile));
       for (k::Isa isa : osmi::test::supported_isas()) {
         osmi::test::IsaGuard guard(isa);
-        SCOPED_TRACE(std::string("winograd ") + k::isa_name(isa));
+        SCOPED_TRACE(std::string(tile == k::WinoTile::k4x4 ? "winograd F(4x4) " : "winograd ") + k::isa_name(isa));
         std::vector<float> yw(ref.size(), -1.0f);
         k::conv2d_winograd(s, x.data(), u.data(), bias.data(), nullptr, k::Act::LeakyReLU,
-                           float(g.d("slope")), yw.data(), scratch.data(), nullptr);
+                           float(g.d("slope")), yw.data(), scratch.data(), nullptr, tile);
         expect_close(g, yw, ref);
       }
     }

@@ -327,6 +327,9 @@ def build_cases(seed: int, large: bool):
             ("large_decoder_pos_e256", lambda: decoder_case(256, 8, 1024, 10, 300, True, dec_cls)),
             ("large_decoder_sbae_demo", lambda: decoder_case(256, 8, 128, 16, 1, False, dec_cls)),
             ("large_posenc_paper", lambda: posenc_case(15, 20, 128)),
+            # DarkNet's 30x40 stage, where the runtime runs Winograd F(4x4, 3x3): the deepest
+            # accumulation (256 channels x 9 taps) at the size that picks it (conv_winograd_tile).
+            ("large_conv_k3s1_30x40", lambda: conv_case(256, 256, 3, 1, 30, 40)),
         ]
     rng = np.random.default_rng(seed)
     sizes = [(10, 10)] * 4 + [(10, 7)] * 3 + [(3, 10)] * 3

@@ -319,7 +319,7 @@ int GraphBuilder::sinkhorn(const std::string& name, int src, int dst, double reg
   return y;
 }
 
-int GraphBuilder::add_winograd_u(const std::string& op_name, int stride) {
+int GraphBuilder::add_winograd_u(const std::string& op_name, int stride, kernels::WinoTile tile) {
   OpSpec* op = nullptr;
   for (OpSpec& o : ops)
     if (o.name == op_name) op = &o;
@@ -327,14 +327,15 @@ int GraphBuilder::add_winograd_u(const std::string& op_name, int stride) {
   const auto& ws = shape(op->weights[0]);
   const auto& xs = shape(op->inputs[0]);
   const kernels::Conv2dShape cs{int(xs[0]), int(xs[1]), int(xs[2]), int(ws[0]), 3, stride};
-  std::vector<float> u(kernels::conv_winograd_weight_floats(cs));
+  std::vector<float> u(kernels::conv_winograd_weight_floats(cs, tile));
   if (tensors[op->weights[0]].packing == format::kPackingConvRowTile12)
-    kernels::pack_conv_weight_winograd_from_tiles(cs, values(op->weights[0]), u.data());
+    kernels::pack_conv_weight_winograd_from_tiles(cs, values(op->weights[0]), u.data(), nullptr, tile);
   else
-    kernels::pack_conv_weight_winograd(cs, values(op->weights[0]), u.data());
-  const int64_t patch = kernels::conv_winograd_patch(stride);
+    kernels::pack_conv_weight_winograd(cs, values(op->weights[0]), u.data(), nullptr, tile);
+  const int64_t patch = kernels::conv_winograd_patch(stride, tile);
   const int t = weight_values(op_name + ".u", {ws[0], ws[1], patch, patch}, std::move(u));
-  tensors[t].packing = format::winograd_packing_for_stride(stride);
+  tensors[t].packing = tile == kernels::WinoTile::k4x4 ? format::kPackingWinogradF4x3
+                                                       : format::winograd_packing_for_stride(stride);
   tensors[t].size_override = static_cast<int64_t>(tensors[t].values.size() * 4);
   op->weights.push_back(t);  // ops is not resized by adding a tensor: op stays valid
   return t;

@@ -12,6 +12,7 @@
 #include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
 #include "osmi/format.h"
+#include "osmi/kernels/conv_winograd.h"
 #include "osmi/status.h"
 
 namespace osmi::test {
@@ -87,7 +88,8 @@ class GraphBuilder {
   // Gives conv `op_name` a third weight `<op_name>.u`: the Winograd U of its weight 0 (row-major
   // as the builder makes it, or tiled after pack_weights) in the kernels' layout, as osmi-convert
   // --winograd-weights writes it. Returns the tensor; throws std::invalid_argument if no such op.
-  int add_winograd_u(const std::string& op_name, int stride = 1);  // the transform of that stride
+  // The transform of that stride and tile (tile k4x4: stride 1 only).
+  int add_winograd_u(const std::string& op_name, int stride = 1, kernels::WinoTile tile = kernels::WinoTile::k2x2);
 
   // Offsets: weights packed at 64-byte multiples; arena tensors each get their own region (no
   // reuse), which is always a valid plan. Tests may edit offsets afterwards.

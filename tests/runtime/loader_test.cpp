@@ -287,12 +287,40 @@ TEST(Loader, StoredWinogradWeights) {
   g = chain_builder();
   g.add_winograd_u("conv1", 2);  // and the other way round
   expect_rejected(g, "op 0 'conv1' (Conv2d): weight 2 'conv1.u' has packing 4 (WinogradF2x3S2); the third "
-                     "weight of a stride-1 Conv2d must be WinogradF2x3");
+                     "weight of a stride-1 Conv2d must be WinogradF2x3 or WinogradF4x3");
   g = chain_builder();
   g.tensors[g.add_winograd_u("conv1")].packing = format::kPackingRowMajor;
   g.tensors[tensor(g, "conv1.u")].size_override = -1;
   expect_rejected(g, "op 0 'conv1' (Conv2d): weight 2 'conv1.u' has packing 0 (RowMajor); the third "
-                     "weight of a stride-1 Conv2d must be WinogradF2x3");
+                     "weight of a stride-1 Conv2d must be WinogradF2x3 or WinogradF4x3");
+  // F(4x4, 3x3): a stride-1 U only, 6x6, sampled like the others.
+  const auto f4 = kernels::WinoTile::k4x4;
+  g = chain_builder();
+  g.add_winograd_u("conv1", 1, f4);
+  li = load_image(g.finish());
+  EXPECT_TRUE(li.status.ok()) << li.status.message();
+  g = chain_builder();
+  g.pack_weights();
+  g.add_winograd_u("conv1", 1, f4);
+  li = load_image(g.finish());
+  EXPECT_TRUE(li.status.ok()) << li.status.message();
+  {  // the F(4x4) U on the stride-2 conv
+    GraphBuilder g2 = chain_builder();
+    const int t = g2.add_winograd_u("conv1", 1, f4);
+    g2.ops[1].weights.push_back(t);
+    g2.ops[0].weights.pop_back();
+    expect_rejected(g2, "op 1 'conv2' (Conv2d): weight 2 'conv1.u' has packing 5 (WinogradF4x3); the third "
+                        "weight of a stride-2 Conv2d must be WinogradF2x3S2");
+  }
+  g = chain_builder();
+  g.tensors[g.add_winograd_u("conv1", 1, f4)].shape = {4, 3, 4, 4};
+  expect_rejected(g, "tensor 'conv1.u' has packing 5 (WinogradF4x3), which needs a shape of rank 4 "
+                     "ending 6x6 and a packed size below 2^62 bytes; its shape is [4,3,4,4]");
+  g = chain_builder();
+  g.tensors[g.add_winograd_u("conv1", 1, f4)].values[35 * 36 + 2 * 12 + 3] -= 0.25f;  // last ξ (planes of 36), ci 2, co 3
+  expect_rejected(g, "op 0 'conv1' (Conv2d): weight 2 'conv1.u' is not the Winograd transform of "
+                     "weight 0 'conv1.weight' (output channel 3, input channel 2 differ): convert the "
+                     "model again");
   g = chain_builder();
   g.tensors[g.add_winograd_u("conv2", 2)].shape = {4, 4, 4, 4};
   expect_rejected(g, "tensor 'conv2.u' has packing 4 (WinogradF2x3S2), which needs a shape of rank 4 "

@@ -264,6 +264,54 @@ TEST(OptimizedBackend, WideStrideTwoConvsRunAsWinogradAndMatchReference) {
   }
 }
 
+// 3x3 stride-1 convs on a feature map of >= 64 4x4 tiles (32x32 here) run as F(4x4, 3x3)
+// (conv_winograd_tile), its 36-plane U converted at create or read in place from the file
+// (WinogradF4x3); a smaller map (28x28: 49 tiles) keeps F(2x2, 3x3). A file whose stored U is
+// F(2x2, 3x3) on the wide map (an older converter's) runs that tile, converting nothing.
+GraphBuilder wide_map(uint32_t seed, int side) {
+  GraphBuilder g(seed);
+  const int x = g.input("x", {16, side, side});
+  g.mark_output(g.conv2d("conv", x, 20, 3, 1, fb::Activation::LeakyReLU));
+  return g;
+}
+
+TEST(OptimizedBackend, WideFeatureMapsRunAsFourByFourWinogradAndMatchReference) {
+  for (const int side : {32, 28}) {
+    GraphBuilder g = wide_map(23, side);
+    g.pack_weights();
+    LoadedImage li = load_image(g.finish());
+    ASSERT_TRUE(li.status.ok()) << li.status.message();
+    const bool f4 = side == 32;
+    const Outputs ref = run_once(*li.model, g, opts(true, 1));
+    for (k::Isa isa : test::supported_isas()) {
+      test::IsaGuard guard(isa);
+      const std::string what = std::to_string(side) + "x" + std::to_string(side) + " " + k::isa_name(isa);
+      std::unique_ptr<Session> s;
+      const Outputs one = run_once(*li.model, g, opts(false, 1), &s);
+      expect_close(one, ref, what);
+      // U: 36 (16) planes of round_up(20, 12) x 16 floats.
+      EXPECT_EQ(s->converted_weight_bytes(), size_t(f4 ? 36 : 16) * 24 * 16 * sizeof(float)) << what;
+      for (int threads : {2, 3})
+        EXPECT_EQ(run_once(*li.model, g, opts(false, threads), &s), one) << what << ", " << threads << " threads";
+      for (const k::WinoTile tile : {k::WinoTile::k4x4, k::WinoTile::k2x2}) {
+        GraphBuilder gu = wide_map(23, side);
+        gu.pack_weights();
+        const int u = gu.add_winograd_u("conv", 1, tile);
+        LoadedImage stored = load_image(gu.finish());
+        ASSERT_TRUE(stored.status.ok()) << stored.status.message();
+        const std::string wu = what + (tile == k::WinoTile::k4x4 ? ", stored F(4x4) U" : ", stored F(2x2) U");
+        const Outputs got = run_once(*stored.model, gu, opts(false, 2), &s);
+        if ((tile == k::WinoTile::k4x4) == f4) EXPECT_EQ(got, one) << wu;  // the same kernel and U
+        else expect_close(got, ref, wu);
+        EXPECT_EQ(s->converted_weight_bytes(), 0u) << wu;
+        EXPECT_EQ(s->mapped_weight_bytes_read(),
+                  span(first_op_weight(*stored.model, 1), *stored.model->graph().tensors()->Get(u)))
+            << wu;
+      }
+    }
+  }
+}
+
 TEST(OptimizedBackend, PinnedSpinlessAndDenormalOptionsGiveTheSameResult) {
   GraphBuilder g = all_ops(9);
   g.pack_weights();
@@ -295,8 +343,8 @@ TEST(OptimizedBackend, PackedSizesAndLayoutsAreVerified) {
   {  // unknown id
     GraphBuilder g = all_ops(1);
     g.pack_weights();
-    g.tensors[tensor(g, "conv1.weight")].packing = format::kPackingWinogradF2x3S2 + 1;  // first unknown
-    expect_rejected(g, "tensor 'conv1.weight' uses weight packing 5, which this runtime does not support");
+    g.tensors[tensor(g, "conv1.weight")].packing = format::kPackingWinogradF4x3 + 1;  // first unknown
+    expect_rejected(g, "tensor 'conv1.weight' uses weight packing 6, which this runtime does not support");
   }
   {  // conv layout on a Linear weight (sizes consistent for the claimed layout)
     GraphBuilder g = all_ops(1);

@@ -25,7 +25,7 @@ with tempfile.TemporaryDirectory() as d:
     j = bench()
     assert j["isa"] == "scalar" and j["kernels"] == "optimized", j
     # By default the 3x3 stride-1 convs run as Winograd: their weights are transformed at create.
-    assert j["conv3x3"] == "winograd_f2x3" and j["session_converted_weight_bytes"] > 0, j
+    assert j["conv3x3"] == "winograd" and j["session_converted_weight_bytes"] > 0, j
     # With --direct-conv a pre-packed file on the optimized kernels converts nothing at create.
     j = bench("--direct-conv")
     assert j["conv3x3"] == "direct" and j["session_converted_weight_bytes"] == 0, j

@@ -183,7 +183,8 @@ int cmd_bench(const std::vector<std::string>& argv) {
       {"build_commit", OSMI_BUILD_COMMIT},
       {"isa", isa},
       {"kernels", so.reference_kernels ? "reference" : "optimized"},
-      {"conv3x3", on_cuda || so.reference_kernels || !so.winograd_convs ? "direct" : "winograd_f2x3"},
+      // winograd: F(2x2, 3x3), F(4x4, 3x3) on wide maps, the stride-2 form (conv_winograd_tile).
+      {"conv3x3", on_cuda || so.reference_kernels || !so.winograd_convs ? "direct" : "winograd"},
       {"device", device_name(session->device())},
       {"device_requested", device_name(device)},
       {"device_note", session->device_note()},
@@ -229,7 +230,8 @@ int cmd_bench(const std::vector<std::string>& argv) {
   if (session->concurrent_branches()) std::printf("the two DarkNets run side by side, one thread each\n");
   std::printf("3x3 convs: %s\n", j["conv3x3"] == "direct"
                                     ? "direct (implicit GEMM)"
-                                    : "Winograd F(2x2, 3x3) (stride 1; stride 2 from 128 input channels)");
+                                    : "Winograd (F(4x4, 3x3) on stride-1 maps from 30x40, F(2x2, 3x3) below; "
+                                      "stride 2 from 128 input channels)");
   std::printf("device %s%s%s\n", device_name(session->device()),
               on_cuda ? (precision == CudaPrecision::kTf32 ? " (tf32)" : " (fp32)") : "",
               device == Device::kAuto ? ("   [" + session->device_note() + "]").c_str() : "");

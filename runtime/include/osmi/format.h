@@ -41,12 +41,26 @@ inline constexpr uint32_t kPackingWinogradF2x3 = 3;
 // channel pair). Logical shape [Cout,Cin,5,5]; stored as 25 planes of 12-channel tiles,
 // 25*ceil(Cout/12)*12*Cin floats.
 inline constexpr uint32_t kPackingWinogradF2x3S2 = 4;
-// The Winograd packing of a 3x3 conv of this stride (0: none).
+// The same for a 3x3 stride-1 Conv weight by Winograd F(4x4, 3x3) (conv_winograd.h,
+// WinoTile::k4x4; what the runtime runs where the feature map is wide enough): logical shape
+// [Cout,Cin,6,6]; stored as 36 planes of 12-channel tiles, 36*ceil(Cout/12)*12*Cin floats.
+inline constexpr uint32_t kPackingWinogradF4x3 = 5;
+// The Winograd packing of a 3x3 conv of this stride by F(2x2, 3x3) (0: none).
 inline constexpr uint32_t winograd_packing_for_stride(int stride) {
   return stride == 1 ? kPackingWinogradF2x3 : stride == 2 ? kPackingWinogradF2x3S2 : 0;
 }
 inline constexpr bool is_winograd_packing(uint32_t p) {
-  return p == kPackingWinogradF2x3 || p == kPackingWinogradF2x3S2;
+  return p == kPackingWinogradF2x3 || p == kPackingWinogradF2x3S2 || p == kPackingWinogradF4x3;
+}
+// Whether a 3x3 conv of this stride may carry a U in packing p: stride 1 either tile's, stride 2
+// the polyphase one's.
+inline constexpr bool winograd_packing_fits_stride(uint32_t p, int stride) {
+  return stride == 1 ? p == kPackingWinogradF2x3 || p == kPackingWinogradF4x3
+                     : stride == 2 && p == kPackingWinogradF2x3S2;
+}
+// The side of a stored U's patch in packing p (its shape [Cout,Cin,side,side]; 0: not Winograd).
+inline constexpr int winograd_packing_patch(uint32_t p) {
+  return p == kPackingWinogradF2x3 ? 4 : p == kPackingWinogradF2x3S2 ? 5 : p == kPackingWinogradF4x3 ? 6 : 0;
 }
 
 struct FileHeader {

@@ -1,0 +1,145 @@
+// The F(4x4, 3x3) transforms of conv2d_winograd (conv_winograd.h, WinoTile::k4x4), included once
+// per ISA translation unit beside winograd_f2x3_transforms_impl.h (internal linkage there too).
+//
+// Lavin & Gray's F(4, 3) at the points 0, ±1, ±2, ∞: 1-D, four outputs of a 3-tap filter read
+// d = x(−1..4) and cost 6 multiplies instead of 12,
+//   Bᵀ = [4 0 −5 0 1 0; 0 −4 −4 1 1 0; 0 4 −4 −1 1 0; 0 −2 −1 2 1 0; 0 2 −1 −2 1 0; 0 4 0 −5 0 1],
+//   G  = [¼ 0 0; −⅙ −⅙ −⅙; −⅙ ⅙ −⅙; 1⁄24 1⁄12 ⅙; 1⁄24 −1⁄12 ⅙; 0 0 1],
+//   Aᵀ = [1 1 1 1 1 0; 0 1 −1 2 −2 0; 0 1 1 4 4 0; 0 1 −1 8 −8 1].
+// Nested in 2-D: a 6x6 input patch per 4x4 output tile, 36 products per (co, ci) pair instead of
+// 144 (4x fewer; F(2x2, 3x3) saves 2.25x). The price is accuracy: the coefficients up to 8 (and
+// G's sixths, rounded once with U) let the rounding error grow by about an order of magnitude
+// over F(2x2, 3x3)'s, which is why the runtime uses it only where the model's parity with
+// PyTorch still holds (conv_winograd_tile). A tile (ty, tx) reads input rows 4ty − 1 .. 4ty + 4
+// and columns 4tx − 1 .. 4tx + 4, padding 1; neighbouring tiles share two rows and columns, so
+// an input row is split into the four phases of stride 4 (split_row4, as at stride 2) and tile k
+// reads phases 0..3 at k and phases 0, 1 at k + 1.
+#pragma once
+#include <algorithm>
+#include <cstring>
+
+#include "winograd_f2x3_transforms_impl.h"    // wino_output_for, the shared output walk
+#include "winograd_f2x3s2_transforms_impl.h"  // split_row4
+
+namespace osmi::kernels::detail {
+namespace {
+
+constexpr int kF4Panel = 16;
+
+// Bᵀ d for one 6-sample column or row: the common subexpressions of rows 1–4.
+struct F4InputRow {
+  float v0, v1, v2, v3, v4, v5;
+  static inline F4InputRow of(float d0, float d1, float d2, float d3, float d4, float d5) {
+    const float a = d4 - 4.0f * d2, b = d3 - 4.0f * d1, c = d4 - d2, e = 2.0f * (d3 - d1);
+    return {4.0f * d0 - 5.0f * d2 + d4, a + b, a - b, c + e, c - e, 4.0f * d1 - 5.0f * d3 + d5};
+  }
+};
+
+// Column part for len (<= 16) tile columns of one row i of T (its four phase arrays):
+// V[6i + c] into d + c·xs, from (P0[k], P1[k], P2[k], P3[k], P0[k+1], P1[k+1]).
+inline void f4_column_part_run(const float* __restrict p0, const float* __restrict p1,
+                               const float* __restrict p2, const float* __restrict p3,
+                               float* __restrict d0, float* __restrict d1, float* __restrict d2,
+                               float* __restrict d3, float* __restrict d4, float* __restrict d5, int len) {
+  for (int k = 0; k < len; ++k) {
+    const F4InputRow v = F4InputRow::of(p0[k], p1[k], p2[k], p3[k], p0[k + 1], p1[k + 1]);
+    d0[k] = v.v0;
+    d1[k] = v.v1;
+    d2[k] = v.v2;
+    d3[k] = v.v3;
+    d4[k] = v.v4;
+    d5[k] = v.v5;
+  }
+}
+[[gnu::noinline]] void f4_column_part(float* const* p, float* d, size_t xs, int k0, int len) {
+  if (len == kF4Panel)
+    f4_column_part_run(p[0] + k0, p[1] + k0, p[2] + k0, p[3] + k0, d, d + xs, d + 2 * xs, d + 3 * xs,
+                       d + 4 * xs, d + 5 * xs, kF4Panel);
+  else
+    f4_column_part_run(p[0] + k0, p[1] + k0, p[2] + k0, p[3] + k0, d, d + xs, d + 2 * xs, d + 3 * xs,
+                       d + 4 * xs, d + 5 * xs, len);
+}
+
+// Row part over the n + 1 entries of one phase: T_i = Bᵀ[i] · (rows 0..5).
+inline void f4_row_part(const float* __restrict r0, const float* __restrict r1, const float* __restrict r2,
+                        const float* __restrict r3, const float* __restrict r4, const float* __restrict r5,
+                        float* __restrict t0, float* __restrict t1, float* __restrict t2, float* __restrict t3,
+                        float* __restrict t4, float* __restrict t5, int len) {
+  for (int j = 0; j < len; ++j) {
+    const F4InputRow v = F4InputRow::of(r0[j], r1[j], r2[j], r3[j], r4[j], r5[j]);
+    t0[j] = v.v0;
+    t1[j] = v.v1;
+    t2[j] = v.v2;
+    t3[j] = v.v3;
+    t4[j] = v.v4;
+    t5[j] = v.v5;
+  }
+}
+
+// WinoInput for F(4x4, 3x3): V[((ξ·P + q)·kc + cl)·16 + l], ξ = 6·row + column of the 6x6 patch.
+// `work` holds kWinoF4WorkRows·(kWinoMaxTb + 2) floats.
+void wino_f4_input_impl(const WinoInput& a) {
+  const int h = a.h, w = a.w, tw = a.tw, kc = a.kc;
+  const int panels = (a.nt + kF4Panel - 1) / kF4Panel;
+  const size_t xi_stride = static_cast<size_t>(panels) * kc * kF4Panel;
+  constexpr int kLen = kWinoMaxTb + 2;
+  float* r[6][4];  // the six input rows split by phase
+  float* t[6][4];  // the rows of T = Bᵀ d, by phase
+  for (int i = 0; i < 6; ++i)
+    for (int f = 0; f < 4; ++f) {
+      r[i][f] = a.work + (4 * i + f) * kLen;
+      t[i][f] = a.work + (24 + 4 * i + f) * kLen;
+    }
+  for (int cl = a.cl0; cl < a.cl1; ++cl) {
+    const float* xc = a.x + static_cast<size_t>(a.ci0 + cl) * h * w;
+    for_each_tile_row(a.t0, a.nt, tw, [&](int ty, int txa, int n) {
+      for (int i = 0; i < 6; ++i) {
+        const int iy = 4 * ty - 1 + i;
+        split_row4(iy >= 0 && iy < h ? xc + static_cast<size_t>(iy) * w : nullptr, w, txa, n, r[i]);
+      }
+      for (int f = 0; f < 4; ++f)
+        f4_row_part(r[0][f], r[1][f], r[2][f], r[3][f], r[4][f], r[5][f], t[0][f], t[1][f], t[2][f], t[3][f],
+                    t[4][f], t[5][f], n + 1);
+      for (int k0 = 0; k0 < n;) {
+        const int tl = ty * tw + txa + k0 - a.t0;
+        const int q = tl / kF4Panel, l = tl % kF4Panel;
+        const int len = std::min(n - k0, kF4Panel - l);
+        float* dst = a.v + (static_cast<size_t>(q) * kc + cl) * kF4Panel + l;
+        for (int i = 0; i < 6; ++i) f4_column_part(t[i], dst + (6 * i) * xi_stride, xi_stride, k0, len);
+        k0 += len;
+      }
+    });
+    if (a.nt % kF4Panel) {
+      const int q = a.nt / kF4Panel, l = a.nt % kF4Panel;
+      for (int xi = 0; xi < 36; ++xi)
+        std::memset(a.v + xi * xi_stride + (static_cast<size_t>(q) * kc + cl) * kF4Panel + l, 0,
+                    sizeof(float) * (kF4Panel - l));
+    }
+  }
+}
+
+// Aᵀ m for one 6-entry column or row of M.
+inline void f4_output_row(float m0, float m1, float m2, float m3, float m4, float m5, float s[4]) {
+  const float a = m1 + m2, b = m1 - m2, c = m3 + m4, d = m3 - m4;
+  s[0] = m0 + a + c;
+  s[1] = b + 2.0f * d;
+  s[2] = a + 4.0f * c;
+  s[3] = b + 8.0f * d + m5;
+}
+
+// y = Aᵀ M A for one tile, its four output rows into rows[r] at 4k .. 4k + 3.
+struct F4x3OutputTile {
+  static constexpr int kOut = 4;
+  static void apply(const float* __restrict q, size_t ms, int k, float* const* rows) {
+    float s[6][4];  // s[c][r] = (Aᵀ M)[r][c]
+    for (int c = 0; c < 6; ++c)
+      f4_output_row(q[(0 + c) * ms + k], q[(6 + c) * ms + k], q[(12 + c) * ms + k], q[(18 + c) * ms + k],
+                    q[(24 + c) * ms + k], q[(30 + c) * ms + k], s[c]);
+    for (int r = 0; r < 4; ++r) f4_output_row(s[0][r], s[1][r], s[2][r], s[3][r], s[4][r], s[5][r], rows[r] + 4 * k);
+  }
+};
+
+void wino_f4_output_impl(const WinoOutput& a) { wino_output_for<F4x3OutputTile>(a); }
+
+}  // namespace
+}  // namespace osmi::kernels::detail
