@@ -14,8 +14,9 @@ constexpr const char* kUsage =
     "       osmi-convert --plan-only (--config C.json | --weights W.safetensors) [--sequential-plan]\n"
     "                    [--winograd-weights]\n"
     "  --winograd-weights  also store the Winograd transform of every 3x3 conv the CPU runtime\n"
-    "                      runs as Winograd (16/9 of those weights at stride 1, 25/9 at stride 2:\n"
-    "                      +1.28 GB for the paper config), so a Session maps it instead of\n"
+    "                      runs as Winograd (16/9 of those weights at stride 1, 4x where it runs\n"
+    "                      F(4x4, 3x3), 25/9 at stride 2: +1.51 GB for the paper config), so a\n"
+    "                      Session maps it instead of\n"
     "                      converting it at create\n";
 
 int fail(const std::string& message) {

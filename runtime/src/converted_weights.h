@@ -1,6 +1,6 @@
 // Weights a Session converts at create into a layout its kernels read but the model file does
-// not hold (the Winograd transforms of the 3x3 convs: 1.28 GB for the paper model, 0.14 GB of it
-// for stride 2; a
+// not hold (the Winograd transforms of the 3x3 convs: 1.51 GB for the paper model, 0.41 GB of it
+// F(4x4, 3x3), 0.14 GB for stride 2; a
 // packed copy of a row-major file; an unpacked copy for reference kernels on a packed file).
 // The conversion depends only on the tensor and the layout (not on the ISA or the thread count:
 // the packers write the same bits), so every live Session of one Model shares one copy through
