@@ -68,7 +68,8 @@ def table(r, family, peers, isa="avx512", wino=False):
     ratios = [(base, p) for p in peers] + ([(wbest, p) for p in peers] + [(wbest, base)] if wino else []) + \
              ([(w4, p) for p in peers] + [(w4, wbest)] if wino else [])
     short = lambda a: a.replace("ours_", "").replace(f"_{isa}", "")
-    head = ["shape", "thr"] + [f"{i} GF/s" for i in impls] + [f"{short(a) if a != base else 'ours'}/{b if b != base else 'direct'}" for a, b in ratios] + \
+    head = ["shape", "thr"] + [f"{i} GF/s" for i in impls] + \
+           [f"{short(a) if a != base else 'ours'}/{(short(b) if b.startswith('ours_') else b) if b != base else 'direct'}" for a, b in ratios] + \
            ["ours % peak"] + (["winograd % peak (effective)", "winograd4 % peak (effective)"] if wino else []) + \
            (["avx2 % avx2-peak"] if lower else [])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
