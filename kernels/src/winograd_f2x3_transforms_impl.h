@@ -27,6 +27,30 @@ inline void for_each_tile_row(int t0, int nt, int tw, F&& f) {
   }
 }
 
+// The n tiles from tile column txa of tile row ty, as runs that stay inside one 16-tile panel of
+// V: f(dst, k0, len) for tiles k0 .. k0 + len of the segment, dst = V[ξ = 0] at the run's first
+// tile for input channel cl (plane ξ at dst + ξ·xi_stride).
+template <class F>
+inline void for_each_panel_run(const WinoInput& a, int ty, int txa, int n, int cl, F&& f) {
+  for (int k0 = 0; k0 < n;) {
+    const int tl = ty * a.tw + txa + k0 - a.t0;
+    const int q = tl / kWinoPanel, l = tl % kWinoPanel;
+    const int len = std::min(n - k0, kWinoPanel - l);
+    f(a.v + (static_cast<size_t>(q) * a.kc + cl) * kWinoPanel + l, k0, len);
+    k0 += len;
+  }
+}
+
+// Zeroes the lanes past nt of the last panel in each of the planes for input channel cl: the
+// micro-kernels read whole panels.
+inline void zero_panel_tail(const WinoInput& a, int planes, size_t xi_stride, int cl) {
+  if (a.nt % kWinoPanel == 0) return;
+  const int q = a.nt / kWinoPanel, l = a.nt % kWinoPanel;
+  for (int xi = 0; xi < planes; ++xi)
+    std::memset(a.v + xi * xi_stride + (static_cast<size_t>(q) * a.kc + cl) * kWinoPanel + l, 0,
+                sizeof(float) * (kWinoPanel - l));
+}
+
 // One input row's samples at the tile columns' odd and even positions, for tile columns
 // j = 0..n of a segment starting at tile column txa: po[j] = x(2(txa+j) − 1), pe[j] = x(2(txa+j)),
 // 0 outside [0, w) or for a row outside the image (row == nullptr).
@@ -117,22 +141,12 @@ void wino_input_impl(const WinoInput& a) {
       // Column part, tile column tx = txa + k reading T(2tx − 1 .. 2tx + 2) = O[k], E[k], O[k+1],
       // E[k+1]: V[4i] = O[k] − O[k+1], V[4i+1] = E[k] + O[k+1], V[4i+2] = O[k+1] − E[k],
       // V[4i+3] = E[k] − E[k+1]; written in runs that stay inside one 16-tile panel.
-      for (int k0 = 0; k0 < n;) {
-        const int tl = ty * tw + txa + k0 - a.t0;
-        const int q = tl / kWinoPanel, l = tl % kWinoPanel;
-        const int len = std::min(n - k0, kWinoPanel - l);
-        float* dst = a.v + (static_cast<size_t>(q) * kc + cl) * kWinoPanel + l;
+      for_each_panel_run(a, ty, txa, n, cl, [&](float* dst, int k0, int len) {
         for (int i = 0; i < 4; ++i)
           column_part(O[i] + k0, E[i] + k0, dst + (4 * i) * xi_stride, xi_stride, len);
-        k0 += len;
-      }
+      });
     });
-    if (a.nt % kWinoPanel) {
-      const int q = a.nt / kWinoPanel, l = a.nt % kWinoPanel;
-      for (int xi = 0; xi < 16; ++xi)
-        std::memset(a.v + xi * xi_stride + (static_cast<size_t>(q) * kc + cl) * kWinoPanel + l, 0,
-                    sizeof(float) * (kWinoPanel - l));
-    }
+    zero_panel_tail(a, 16, xi_stride, cl);
   }
 }
 

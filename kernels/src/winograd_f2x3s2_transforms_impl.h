@@ -107,21 +107,11 @@ void wino_s2_input_impl(const WinoInput& a) {
           d2[j] = a4[j] - a2[j];
         }
       }
-      for (int k0 = 0; k0 < n;) {
-        const int tl = ty * tw + txa + k0 - a.t0;
-        const int q = tl / kS2Panel, l = tl % kS2Panel;
-        const int len = std::min(n - k0, kS2Panel - l);
-        float* dst = a.v + (static_cast<size_t>(q) * kc + cl) * kS2Panel + l;
+      for_each_panel_run(a, ty, txa, n, cl, [&](float* dst, int k0, int len) {
         for (int i = 0; i < 5; ++i) s2_column_part(trow[i], dst + (5 * i) * xi_stride, xi_stride, k0, len);
-        k0 += len;
-      }
+      });
     });
-    if (a.nt % kS2Panel) {
-      const int q = a.nt / kS2Panel, l = a.nt % kS2Panel;
-      for (int xi = 0; xi < 25; ++xi)
-        std::memset(a.v + xi * xi_stride + (static_cast<size_t>(q) * kc + cl) * kS2Panel + l, 0,
-                    sizeof(float) * (kS2Panel - l));
-    }
+    zero_panel_tail(a, 25, xi_stride, cl);
   }
 }
 

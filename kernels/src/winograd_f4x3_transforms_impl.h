@@ -35,32 +35,10 @@ struct F4InputRow {
   }
 };
 
-// Column part for len (<= 16) tile columns of one row i of T (its four phase arrays):
-// V[6i + c] into d + c·xs, from (P0[k], P1[k], P2[k], P3[k], P0[k+1], P1[k+1]).
-inline void f4_column_part_run(const float* __restrict p0, const float* __restrict p1,
-                               const float* __restrict p2, const float* __restrict p3,
-                               float* __restrict d0, float* __restrict d1, float* __restrict d2,
-                               float* __restrict d3, float* __restrict d4, float* __restrict d5, int len) {
-  for (int k = 0; k < len; ++k) {
-    const F4InputRow v = F4InputRow::of(p0[k], p1[k], p2[k], p3[k], p0[k + 1], p1[k + 1]);
-    d0[k] = v.v0;
-    d1[k] = v.v1;
-    d2[k] = v.v2;
-    d3[k] = v.v3;
-    d4[k] = v.v4;
-    d5[k] = v.v5;
-  }
-}
-[[gnu::noinline]] void f4_column_part(float* const* p, float* d, size_t xs, int k0, int len) {
-  if (len == kF4Panel)
-    f4_column_part_run(p[0] + k0, p[1] + k0, p[2] + k0, p[3] + k0, d, d + xs, d + 2 * xs, d + 3 * xs,
-                       d + 4 * xs, d + 5 * xs, kF4Panel);
-  else
-    f4_column_part_run(p[0] + k0, p[1] + k0, p[2] + k0, p[3] + k0, d, d + xs, d + 2 * xs, d + 3 * xs,
-                       d + 4 * xs, d + 5 * xs, len);
-}
-
-// Row part over the n + 1 entries of one phase: T_i = Bᵀ[i] · (rows 0..5).
+// Bᵀ applied across six sample arrays, len entries: t_i[j] = Bᵀ[i] · (r0[j] .. r5[j]). The row
+// part passes the six input rows of one phase; the column part one row of T as its phases
+// (P0, P1, P2, P3, P0 + 1, P1 + 1), the tile's six columns. (The inputs only read, so their
+// restrict holds though P0 and P0 + 1 overlap.)
 inline void f4_row_part(const float* __restrict r0, const float* __restrict r1, const float* __restrict r2,
                         const float* __restrict r3, const float* __restrict r4, const float* __restrict r5,
                         float* __restrict t0, float* __restrict t1, float* __restrict t2, float* __restrict t3,
@@ -74,6 +52,15 @@ inline void f4_row_part(const float* __restrict r0, const float* __restrict r1, 
     t4[j] = v.v4;
     t5[j] = v.v5;
   }
+}
+// Column part for len (<= 16) tile columns of one row of T (its four phase arrays p), from tile
+// k0: V[6i + c] into d + c·xs. The full-panel case gets a constant trip count.
+[[gnu::noinline]] void f4_column_part(float* const* p, float* d, size_t xs, int k0, int len) {
+  const float *p0 = p[0] + k0, *p1 = p[1] + k0, *p2 = p[2] + k0, *p3 = p[3] + k0;
+  if (len == kF4Panel)
+    f4_row_part(p0, p1, p2, p3, p0 + 1, p1 + 1, d, d + xs, d + 2 * xs, d + 3 * xs, d + 4 * xs, d + 5 * xs, kF4Panel);
+  else
+    f4_row_part(p0, p1, p2, p3, p0 + 1, p1 + 1, d, d + xs, d + 2 * xs, d + 3 * xs, d + 4 * xs, d + 5 * xs, len);
 }
 
 // WinoInput for F(4x4, 3x3): V[((ξ·P + q)·kc + cl)·16 + l], ξ = 6·row + column of the 6x6 patch.
@@ -100,21 +87,11 @@ void wino_f4_input_impl(const WinoInput& a) {
       for (int f = 0; f < 4; ++f)
         f4_row_part(r[0][f], r[1][f], r[2][f], r[3][f], r[4][f], r[5][f], t[0][f], t[1][f], t[2][f], t[3][f],
                     t[4][f], t[5][f], n + 1);
-      for (int k0 = 0; k0 < n;) {
-        const int tl = ty * tw + txa + k0 - a.t0;
-        const int q = tl / kF4Panel, l = tl % kF4Panel;
-        const int len = std::min(n - k0, kF4Panel - l);
-        float* dst = a.v + (static_cast<size_t>(q) * kc + cl) * kF4Panel + l;
+      for_each_panel_run(a, ty, txa, n, cl, [&](float* dst, int k0, int len) {
         for (int i = 0; i < 6; ++i) f4_column_part(t[i], dst + (6 * i) * xi_stride, xi_stride, k0, len);
-        k0 += len;
-      }
+      });
     });
-    if (a.nt % kF4Panel) {
-      const int q = a.nt / kF4Panel, l = a.nt % kF4Panel;
-      for (int xi = 0; xi < 36; ++xi)
-        std::memset(a.v + xi * xi_stride + (static_cast<size_t>(q) * kc + cl) * kF4Panel + l, 0,
-                    sizeof(float) * (kF4Panel - l));
-    }
+    zero_panel_tail(a, 36, xi_stride, cl);
   }
 }
 
