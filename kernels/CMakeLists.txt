@@ -63,6 +63,15 @@ set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/winograd_f2x3_transforms.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/src/winograd_f2x3_transforms__avx2.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/src/winograd_f2x3_transforms__avx512.cpp
   APPEND PROPERTY COMPILE_OPTIONS -fno-trapping-math)
+# The Winograd weight transforms (conv2d_winograd.cpp) must write the same U bits on every
+# target: osmi-convert --winograd-weights stores U on the build host, and the loader on the robot
+# compares sampled entries bit for bit against its own transform of weight 0. F(4x4, 3x3)'s G
+# has sixths, so its U is a sum of products; with contraction allowed (GCC's default, and FMA
+# always present on aarch64) the aarch64 build would fuse them and round differently from an
+# x86-64 baseline build. No kernel math lives in this file (the micro-kernels and transforms are
+# in other translation units), so the flag costs nothing.
+set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/conv2d_winograd.cpp
+  APPEND PROPERTY COMPILE_OPTIONS -ffp-contract=off)
 add_library(osmi_kernels STATIC ${OSMI_KERNEL_BUILD_SOURCES})
 target_include_directories(osmi_kernels PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_definitions(osmi_kernels PUBLIC

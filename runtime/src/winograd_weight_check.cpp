@@ -6,7 +6,8 @@
 // other weights than the direct and reference paths, silently). Redoing the whole transform
 // would cost what converting at create costs, which is what the stored U exists to avoid, so
 // the check samples channel pairs: the corners, the middle and pseudo-random pairs, each
-// compared bit for bit (the transform is deterministic, computed in double, rounded once).
+// compared bit for bit (the transform is deterministic, computed in double, rounded once, and
+// built without floating-point contraction so every target computes the same bits).
 #include <cstdint>
 #include <string>
 

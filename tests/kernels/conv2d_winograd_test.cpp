@@ -293,6 +293,40 @@ TEST(Conv2dWinograd, FourByFourWeightTransformIsGgGtInTiles) {
   EXPECT_TRUE(k::conv_winograd_applies({4, 8, 8, 4, 3, 1}, f4));
 }
 
+// The stored U of osmi-convert --winograd-weights is made on the build host and checked bit for
+// bit by the loader on the target, so every target must compute the same U bits. Pinned: an
+// FNV-1a hash of the U bits of all three transforms for fixed weights, as this x86-64 build
+// computes them; the aarch64 and armhf stages run this test under qemu against the same value.
+// (It catches a transform that differs by target. The FMA contraction that kernels/CMakeLists.txt
+// turns off for the transform moves the double result by about an ulp, which changes the float
+// only about once in 10^9 entries, so for that the build flag is the guard, not this pin.)
+TEST(Conv2dWinograd, WeightTransformBitsAreTheSameOnEveryTarget) {
+  const k::Conv2dShape s1{5, 8, 8, 13, 3, 1}, s2{5, 8, 8, 13, 3, 2};
+  // Weights from integers and a power-of-two scale (exact on every target, unlike a float
+  // distribution whose arithmetic the compiler may contract): multiples of 2^-23 in (-1, 1).
+  std::vector<float> w(size_t(13) * 5 * 9);
+  uint64_t state = 31;
+  for (float& x : w) {
+    state = state * 6364136223846793005ull + 1442695040888963407ull;
+    x = static_cast<float>(static_cast<int32_t>(state >> 40) - (1 << 23)) * 0x1p-23f;
+  }
+  uint64_t h = 1469598103934665603ull;
+  auto mix = [&h](const std::vector<float>& v) {
+    for (float f : v) {
+      uint32_t b;
+      std::memcpy(&b, &f, 4);
+      for (int i = 0; i < 4; ++i) h = (h ^ ((b >> (8 * i)) & 0xff)) * 1099511628211ull;
+    }
+  };
+  for (const auto& [s, tile] : {std::pair{s1, k::WinoTile::k2x2}, std::pair{s2, k::WinoTile::k2x2},
+                                std::pair{s1, k::WinoTile::k4x4}}) {
+    std::vector<float> u(k::conv_winograd_weight_floats(s, tile));
+    k::pack_conv_weight_winograd(s, w.data(), u.data(), nullptr, tile);
+    mix(u);
+  }
+  EXPECT_EQ(h, 0x866ec1605af8072full) << std::hex << h;
+}
+
 TEST(Conv2dWinograd, EveryIsaMatchesReference) {
   for (k::Isa isa : runnable_isas()) {
     IsaGuard guard(isa);
