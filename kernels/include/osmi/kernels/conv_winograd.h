@@ -16,8 +16,9 @@
 //
 // Stride 1 also by F(4x4, 3x3) (WinoTile::k4x4, winograd_f4x3_transforms_impl.h): a 6x6 patch
 // per 4x4 output tile, 36 products per (co, ci) pair instead of 144 (4x fewer FLOPs), with
-// transform coefficients up to 8, so about ten times F(2x2, 3x3)'s rounding error (the test's
-// Σ|U||V| bound grows with them). Same driver, 36 GEMMs per K block on a quarter of the tiles.
+// transform coefficients up to 8, so more rounding error: against PyTorch on a 256-channel 30x40
+// conv, max|d| 2.2e-3 against F(2x2, 3x3)'s 4.9e-4 and the direct convolution's 3.8e-4 (the
+// test's Σ|U||V| bound grows with the coefficients). Same driver, 36 GEMMs per K block on a quarter of the tiles.
 //
 // Weight layout (format::kPackingWinogradF2x3, session-converted or stored by osmi-convert
 // --winograd-weights; stride 2: format::kPackingWinogradF2x3S2, 25 planes; F(4x4, 3x3):
@@ -58,7 +59,6 @@ inline bool conv_winograd_pays(const Conv2dShape& s) {
   return conv_winograd_applies(s) && s.cin >= (s.stride == 2 ? 128 : 16);
 }
 
-// patch² (16, 25 or 36) · round_up(cout, 12) · cin
 // The tile the runtime runs a shape conv_winograd_pays for with: F(4x4, 3x3) at stride 1 when its
 // tiles fill at least four 16-tile panels (64 tiles: a feature map of about 32x32 and up), else
 // F(2x2, 3x3). Below that the 16-tile column panels of its 36 GEMMs run mostly empty (15x20 is
@@ -72,6 +72,7 @@ inline WinoTile conv_winograd_tile(const Conv2dShape& s) {
   return s.stride == 1 && tiles >= 64 ? WinoTile::k4x4 : WinoTile::k2x2;
 }
 
+// patch² (16, 25 or 36) · round_up(cout, 12) · cin
 size_t conv_winograd_weight_floats(const Conv2dShape& s, WinoTile tile = WinoTile::k2x2);
 // w [cout][cin][3][3]. With a pool the output-channel tiles are packed in parallel (same bits).
 void pack_conv_weight_winograd(const Conv2dShape& s, const float* w, float* packed,
@@ -82,7 +83,7 @@ void pack_conv_weight_winograd_from_tiles(const Conv2dShape& s, const float* til
 
 // Whether packed_u holds, bit for bit, what the packers above write for output channel co and
 // input channel ci of the weights (tiles12 = conv2d_packed's layout, else [cout][cin][3][3]):
-// the 16 (25) U entries of that pair, checked where a model file brings U pre-packed (the runtime
+// the 16 (25, 36) U entries of that pair, checked where a model file brings U pre-packed (the runtime
 // samples pairs, so a U from another layout or transform is refused without redoing it all).
 bool conv_winograd_u_matches(const Conv2dShape& s, const float* w, bool tiles12, const float* packed_u,
                              int co, int ci, WinoTile tile = WinoTile::k2x2);
