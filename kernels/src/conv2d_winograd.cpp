@@ -50,13 +50,20 @@ constexpr size_t kVKeepBytes = size_t(10) << 20;  // 10 MiB
 int round_up(int v, int m) { return (v + m - 1) / m * m; }
 int ceil_div(int a, int b) { return (a + b - 1) / b; }
 
+// The transform a shape and tile select, decided here once: stride 2 has only its polyphase
+// F(2x2, 3x3), so the tile matters at stride 1 alone.
+enum class Transform { kF2x3, kF2x3S2, kF4x3 };
+Transform transform_of(const Conv2dShape& s, WinoTile tile) {
+  return s.stride == 2 ? Transform::kF2x3S2 : tile == WinoTile::k4x4 ? Transform::kF4x3 : Transform::kF2x3;
+}
+
 // Transform positions ξ (GEMMs per K block): one per element of the patch.
 int wino_planes(const Conv2dShape& s, WinoTile tile) {
   const int p = conv_winograd_patch(s.stride, tile);
   return p * p;
 }
 // The 2x2 (4x4) output tiles cover the output (the input's size at stride 1).
-int tile_side(const Conv2dShape& s, WinoTile tile) { return s.stride == 1 && tile == WinoTile::k4x4 ? 4 : 2; }
+int tile_side(const Conv2dShape& s, WinoTile tile) { return transform_of(s, tile) == Transform::kF4x3 ? 4 : 2; }
 int tiles_h(const Conv2dShape& s, WinoTile tile) { return ceil_div(s.out_h(), tile_side(s, tile)); }
 int tiles_w(const Conv2dShape& s, WinoTile tile) { return ceil_div(s.out_w(), tile_side(s, tile)); }
 
@@ -97,8 +104,9 @@ ScratchLayout scratch_layout(const Conv2dShape& s, WinoTile tile, const TileBloc
   l.v = 0;
   l.m = l.v + (l.shared_v ? 0 : l.v_block * (l.keep_v ? kblocks : 1));
   l.work = l.m + planes * cs * tbk.tb;
-  const int work_rows = s.stride == 2            ? detail::kWinoS2WorkRows
-                        : tile == WinoTile::k4x4 ? detail::kWinoF4WorkRows
+  const Transform tf = transform_of(s, tile);
+  const int work_rows = tf == Transform::kF2x3S2 ? detail::kWinoS2WorkRows
+                        : tf == Transform::kF4x3 ? detail::kWinoF4WorkRows
                                                  : detail::kWinoWorkRows;
   l.total = l.work + static_cast<size_t>(round_up(work_rows * (kMaxSingleTb + 2), 16));
   return l;
@@ -276,7 +284,8 @@ void winograd_u(const float* g, size_t ts, size_t tx, float u[16]) {
 // floats apart). One place for the index math, shared by the packers and the matcher below.
 void winograd_u_of(const Conv2dShape& s, WinoTile tile, const float* w, bool tiles12, int co, int ci,
                    float u[kMaxPlanes]) {
-  const auto transform = s.stride == 2 ? &winograd_u_s2 : tile == WinoTile::k4x4 ? &winograd_u_f4 : &winograd_u;
+  const Transform tf = transform_of(s, tile);
+  const auto transform = tf == Transform::kF2x3S2 ? &winograd_u_s2 : tf == Transform::kF4x3 ? &winograd_u_f4 : &winograd_u;
   if (tiles12) {
     const size_t kdim = static_cast<size_t>(s.cin) * 9;
     transform(w + (static_cast<size_t>(co / kTile) * kdim + static_cast<size_t>(ci) * 9) * kTile + co % kTile,
@@ -378,9 +387,9 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
   WinoJob j{};
   j.t = &t;
   const detail::WinoTransforms tr = detail::winograd_f2x3_transforms_for(t.isa);
-  const bool f4 = s.stride == 1 && tile == WinoTile::k4x4;
-  j.input = s.stride == 2 ? tr.input_s2 : f4 ? tr.input_f4 : tr.input;
-  j.output = s.stride == 2 ? tr.output_s2 : f4 ? tr.output_f4 : tr.output;
+  const Transform tf = transform_of(s, tile);
+  j.input = tf == Transform::kF2x3S2 ? tr.input_s2 : tf == Transform::kF4x3 ? tr.input_f4 : tr.input;
+  j.output = tf == Transform::kF2x3S2 ? tr.output_s2 : tf == Transform::kF4x3 ? tr.output_f4 : tr.output;
   j.s = s;
   j.planes = wino_planes(s, tile);
   j.oh = s.out_h();
