@@ -50,6 +50,12 @@ constexpr size_t kVKeepBytes = size_t(10) << 20;  // 10 MiB
 int round_up(int v, int m) { return (v + m - 1) / m * m; }
 int ceil_div(int a, int b) { return (a + b - 1) / b; }
 
+// Floats from one plane of M to the next, for cs channels of tb tiles: one cache line more than
+// the plane, so the planes do not all start at the same offset modulo 4 KiB (cs·tb·4 bytes is a
+// multiple of 4 KiB at tb = 64): the output transform reads a tile's 16, 25 or 36 planes at once,
+// and with aligned planes those streams fall into the same cache sets of L1 and L2.
+size_t m_plane_floats(int cs, int tb) { return static_cast<size_t>(cs) * tb + 16; }
+
 // The transform a shape and tile select, decided here once: stride 2 has only its polyphase
 // F(2x2, 3x3), so the tile matters at stride 1 alone.
 enum class Transform { kF2x3, kF2x3S2, kF4x3 };
@@ -96,14 +102,14 @@ ScratchLayout scratch_layout(const Conv2dShape& s, WinoTile tile, const TileBloc
   const int kblocks = ceil_div(std::max(s.cin, 1), kc);
   const size_t planes = static_cast<size_t>(wino_planes(s, tile));
   ScratchLayout l;
-  l.v_block = planes * tbk.tb * kc;
+  l.v_block = planes * detail::wino_v_plane_floats(tbk.tb, kc);
   const bool fits = l.v_block * kblocks * sizeof(float) <= kVKeepBytes;
   l.keep_v = kblocks > 1 || ceil_div(s.cout, kTile) > kCoSubTiles ? fits : true;
   l.shared_v = threads > 1 && tbk.blocks == 1 && ceil_div(s.cout, kTile) > 1 && fits;
   l.shared = l.shared_v ? l.v_block * kblocks : 0;
   l.v = 0;
   l.m = l.v + (l.shared_v ? 0 : l.v_block * (l.keep_v ? kblocks : 1));
-  l.work = l.m + planes * cs * tbk.tb;
+  l.work = l.m + planes * m_plane_floats(cs, tbk.tb);
   const Transform tf = transform_of(s, tile);
   const int work_rows = tf == Transform::kF2x3S2 ? detail::kWinoS2WorkRows
                         : tf == Transform::kF4x3 ? detail::kWinoF4WorkRows
@@ -145,7 +151,7 @@ void wino_chunk(const WinoJob& j, int chunk, int thread) {
   const int panels = ceil_div(nt, kPanel);
   const int tile_cols = t.np_max * kPanel;
   const int cin = j.s.cin, cout = j.s.cout;
-  const size_t ms = static_cast<size_t>(std::min(round_up(cout, kTile), kCoSubTiles * kTile)) * tb;
+  const size_t ms = m_plane_floats(std::min(round_up(cout, kTile), kCoSubTiles * kTile), tb);
 
   detail::WinoInput in{j.x, j.s.h, j.s.w, j.tw, t0, nt, 0, 0, 0, 0, nullptr, base + j.sl.work};
   auto v_of = [&](int kb) {
@@ -179,7 +185,7 @@ void wino_chunk(const WinoJob& j, int chunk, int thread) {
       g.kc = kc;
       g.b_panel = static_cast<size_t>(kc) * kPanel;
       g.load_c = ci0 != 0;
-      const size_t xi_stride = static_cast<size_t>(panels) * kc * kPanel;
+      const size_t xi_stride = detail::wino_v_plane_floats(nt, kc);
       const int pf_lines = (kc * kTile + 15) / 16;
       const int pf_share = (pf_lines + subs - 1) / subs;
       for (int xi = 0; xi < j.planes; ++xi) {

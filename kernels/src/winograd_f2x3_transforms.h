@@ -18,9 +18,18 @@ inline constexpr int kWinoWorkRows = 16;
 inline constexpr int kWinoS2WorkRows = 28;
 inline constexpr int kWinoF4WorkRows = 48;
 
+// Floats from one plane ξ of V to the next, for nt tiles and kc input channels: the plane's
+// ⌈nt/16⌉ panels of kc·16 floats, and one cache line more, so that the planes do not all start at
+// the same offset modulo 4 KiB (kc·16·4 bytes is 4 KiB per 16 channels): the column parts write
+// 16, 25 or 36 planes at once, and aligned planes put those streams into the same cache sets.
+inline size_t wino_v_plane_floats(int nt, int kc) {
+  return static_cast<size_t>((nt + 15) / 16) * kc * 16 + 16;
+}
+
 // Input transform of tiles [t0, t0 + nt) (row-major over the th x tw tile grid) and the input
 // channels ci0 + [cl0, cl1) of the K block of kc channels from ci0:
-// V[((ξ·P + q)·kc + cl)·16 + l] for block tile 16q + l, P = ⌈nt/16⌉, lanes past nt zero.
+// V[ξ·wino_v_plane_floats(nt, kc) + (q·kc + cl)·16 + l] for block tile 16q + l, lanes past nt
+// zero.
 // `work` holds kWinoWorkRows (stride 2: kWinoS2WorkRows, F(4x4, 3x3): kWinoF4WorkRows) rows of
 // kWinoMaxTb + 2 floats.
 struct WinoInput {

@@ -91,17 +91,20 @@ inline void column_part_run(const float* __restrict o, const float* __restrict e
     d3[k] = e[k] - e[k + 1];
   }
 }
-[[gnu::noinline]] void column_part(const float* o, const float* e, float* d, size_t xs, int len) {
-  if (len == kWinoPanel)
-    column_part_run(o, e, d, d + xs, d + 2 * xs, d + 3 * xs, kWinoPanel);
-  else
-    column_part_run(o, e, d, d + xs, d + 2 * xs, d + 3 * xs, len);
+// The four rows of T (O[i], E[i]: row i at odd and even positions) for one panel run: V[4i + c]
+// into d + (4i + c)·xs (one call per run: a call per row spent much of its time on entry).
+[[gnu::noinline]] void column_parts(float* const* O, float* const* E, float* d, size_t xs, int k0, int len) {
+  for (int i = 0; i < 4; ++i, d += 4 * xs) {
+    if (len == kWinoPanel)
+      column_part_run(O[i] + k0, E[i] + k0, d, d + xs, d + 2 * xs, d + 3 * xs, kWinoPanel);
+    else
+      column_part_run(O[i] + k0, E[i] + k0, d, d + xs, d + 2 * xs, d + 3 * xs, len);
+  }
 }
 
 void wino_input_impl(const WinoInput& a) {
   const int h = a.h, w = a.w, tw = a.tw, kc = a.kc;
-  const int panels = (a.nt + kWinoPanel - 1) / kWinoPanel;
-  const size_t xi_stride = static_cast<size_t>(panels) * kc * kWinoPanel;
+  const size_t xi_stride = wino_v_plane_floats(a.nt, kc);
   constexpr int kLen = kWinoMaxTb + 2;
   float* po[4];
   float* pe[4];
@@ -141,10 +144,7 @@ void wino_input_impl(const WinoInput& a) {
       // Column part, tile column tx = txa + k reading T(2tx − 1 .. 2tx + 2) = O[k], E[k], O[k+1],
       // E[k+1]: V[4i] = O[k] − O[k+1], V[4i+1] = E[k] + O[k+1], V[4i+2] = O[k+1] − E[k],
       // V[4i+3] = E[k] − E[k+1]; written in runs that stay inside one 16-tile panel.
-      for_each_panel_run(a, ty, txa, n, cl, [&](float* dst, int k0, int len) {
-        for (int i = 0; i < 4; ++i)
-          column_part(O[i] + k0, E[i] + k0, dst + (4 * i) * xi_stride, xi_stride, len);
-      });
+      for_each_panel_run(a, ty, txa, n, cl, [&](float* dst, int k0, int len) { column_parts(O, E, dst, xi_stride, k0, len); });
     });
     zero_panel_tail(a, 16, xi_stride, cl);
   }
@@ -161,25 +161,34 @@ inline void epilogue_row(const float* __restrict src, float b, float slope, cons
   }
 }
 
-// Aᵀ M A of stride 1 for one tile: M[ξ] at q[ξ·ms + k]; the tile's two output rows into
-// rows[0], rows[1] at 2k, 2k + 1.
+// Aᵀ m of stride 1 for len tiles at once, one 4-entry column or row of M per tile:
+// s0 = m0 + m1 + m2, s1 = m1 − m2 − m3. Each array is contiguous over the tiles (M is
+// [ξ][co][tile]), so the loop vectorises across tiles.
+inline void f2_output_rows(const float* __restrict m0, const float* __restrict m1, const float* __restrict m2,
+                           const float* __restrict m3, float* __restrict s0, float* __restrict s1, int len) {
+  for (int k = 0; k < len; ++k) {
+    s0[k] = m0[k] + m1[k] + m2[k];
+    s1[k] = m1[k] - m2[k] - m3[k];
+  }
+}
+// The same for a row of Aᵀ M, the two results interleaved: tile k's output columns at y[2k], y[2k + 1].
+inline void f2_output_cols(const float* __restrict m0, const float* __restrict m1, const float* __restrict m2,
+                           const float* __restrict m3, float* __restrict y, int len) {
+  for (int k = 0; k < len; ++k) {
+    y[2 * k] = m0[k] + m1[k] + m2[k];
+    y[2 * k + 1] = m1[k] - m2[k] - m3[k];
+  }
+}
+
+// y = Aᵀ M A of stride 1 for the n tiles of a row segment (M[ξ] of tile k at q[ξ·ms + k]), the
+// two output rows into rows[0], rows[1] at 2k, 2k + 1: Aᵀ M for every tile, then · A.
 struct F2x3OutputTile {
   static constexpr int kOut = 2;
-  static void apply(const float* __restrict q, size_t ms, int k, float* const* rows) {
-    // S0c = M0c + M1c + M2c, S1c = M1c − M2c − M3c; y[r][0] = Sr0 + Sr1 + Sr2, y[r][1] = Sr1 − Sr2 − Sr3.
-    float s0[4], s1[4];
-    for (int c = 0; c < 4; ++c) {
-      const float m0 = q[(0 + c) * ms + k], m1 = q[(4 + c) * ms + k];
-      const float m2 = q[(8 + c) * ms + k], m3 = q[(12 + c) * ms + k];
-      s0[c] = m0 + m1 + m2;
-      s1[c] = m1 - m2 - m3;
-    }
-    float* __restrict row0 = rows[0];
-    float* __restrict row1 = rows[1];
-    row0[2 * k] = s0[0] + s0[1] + s0[2];
-    row0[2 * k + 1] = s0[1] - s0[2] - s0[3];
-    row1[2 * k] = s1[0] + s1[1] + s1[2];
-    row1[2 * k + 1] = s1[1] - s1[2] - s1[3];
+  static void apply_run(const float* q, size_t ms, int n, float* const* rows) {
+    alignas(64) float s[2][4][kWinoMaxTb];  // s[r][c][k] = (Aᵀ M)[r][c] of tile k
+    for (int c = 0; c < 4; ++c)
+      f2_output_rows(q + c * ms, q + (4 + c) * ms, q + (8 + c) * ms, q + (12 + c) * ms, s[0][c], s[1][c], n);
+    for (int r = 0; r < 2; ++r) f2_output_cols(s[r][0], s[r][1], s[r][2], s[r][3], rows[r], n);
   }
 };
 
@@ -202,8 +211,18 @@ void wino_output_act(const WinoOutput& a) {
     const float* rc = a.res ? a.res + co * hw : nullptr;
     for_each_tile_row(a.t0, a.nt, tw, [&](int ty, int txa, int n) {
       const float* __restrict q = mc + (ty * tw + txa - a.t0);
-      for (int k = 0; k < n; ++k) Tile::apply(q, ms, k, rows);
       const int xa = kOut * txa, cnt = std::min(kOut * (txa + n), w) - xa;
+      // The output rows (and residual rows) are cold: a store that misses waits for its line
+      // (perf put a third of this walk's time on the epilogue's stores). Asking for the lines
+      // now lets those misses overlap Aᵀ M A below.
+      for (int r = 0; r < kOut && kOut * ty + r < h; ++r) {
+        const size_t off = static_cast<size_t>(kOut * ty + r) * w + xa;
+        for (int x = 0; x < cnt; x += 16) {
+          __builtin_prefetch(yc + off + x, 1);
+          if (rc) __builtin_prefetch(rc + off + x, 0);
+        }
+      }
+      Tile::apply_run(q, ms, n, rows);
       for (int r = 0; r < kOut && kOut * ty + r < h; ++r) {
         const size_t off = static_cast<size_t>(kOut * ty + r) * w + xa;
         epilogue_row<A>(rows[r], b, a.slope, rc ? rc + off : nullptr, yc + off, cnt);

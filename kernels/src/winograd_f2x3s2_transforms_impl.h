@@ -63,21 +63,25 @@ inline void s2_column_part_run(const float* __restrict p0, const float* __restri
     d4[k] = p3[k];
   }
 }
-[[gnu::noinline]] void s2_column_part(float* const* p, float* d, size_t xs, int k0, int len) {
-  if (len == kS2Panel)
-    s2_column_part_run(p[0] + k0, p[1] + k0, p[2] + k0, p[3] + k0, d, d + xs, d + 2 * xs, d + 3 * xs,
-                       d + 4 * xs, kS2Panel);
-  else
-    s2_column_part_run(p[0] + k0, p[1] + k0, p[2] + k0, p[3] + k0, d, d + xs, d + 2 * xs, d + 3 * xs,
-                       d + 4 * xs, len);
+// All five rows of T (trow[i]: row i's phase arrays) for one panel run: V[5i + c] into
+// d + (5i + c)·xs (one call per run, as f4_column_parts).
+[[gnu::noinline]] void s2_column_parts(float* const* const* trow, float* d, size_t xs, int k0, int len) {
+  for (int i = 0; i < 5; ++i, d += 5 * xs) {
+    float* const* p = trow[i];
+    if (len == kS2Panel)
+      s2_column_part_run(p[0] + k0, p[1] + k0, p[2] + k0, p[3] + k0, d, d + xs, d + 2 * xs, d + 3 * xs,
+                         d + 4 * xs, kS2Panel);
+    else
+      s2_column_part_run(p[0] + k0, p[1] + k0, p[2] + k0, p[3] + k0, d, d + xs, d + 2 * xs, d + 3 * xs,
+                         d + 4 * xs, len);
+  }
 }
 
-// WinoInput for stride 2: V[((ξ·P + q)·kc + cl)·16 + l], ξ = 5·row + column of the 5x5 patch.
+// WinoInput for stride 2 (V laid out as winograd_f2x3_transforms.h says), ξ = 5·row + column of the 5x5 patch.
 // `work` holds 28·(kWinoMaxTb + 2) floats.
 void wino_s2_input_impl(const WinoInput& a) {
   const int h = a.h, w = a.w, tw = a.tw, kc = a.kc;
-  const int panels = (a.nt + kS2Panel - 1) / kS2Panel;
-  const size_t xi_stride = static_cast<size_t>(panels) * kc * kS2Panel;
+  const size_t xi_stride = wino_v_plane_floats(a.nt, kc);
   constexpr int kLen = kWinoMaxTb + 2;
   // r[row][φ]: the five input rows split by phase; t0, t2: the rows of T that are differences
   // (T1 = row 2, T3 = row 1, T4 = row 3 are the split rows themselves).
@@ -108,7 +112,7 @@ void wino_s2_input_impl(const WinoInput& a) {
         }
       }
       for_each_panel_run(a, ty, txa, n, cl, [&](float* dst, int k0, int len) {
-        for (int i = 0; i < 5; ++i) s2_column_part(trow[i], dst + (5 * i) * xi_stride, xi_stride, k0, len);
+        s2_column_parts(trow, dst, xi_stride, k0, len);
       });
     });
     zero_panel_tail(a, 25, xi_stride, cl);
@@ -116,23 +120,33 @@ void wino_s2_input_impl(const WinoInput& a) {
 }
 
 // WinoOutput for stride 2 (h, w: the output's size): y = Aᵀ M A with Aᵀ = [1 1 0 1 0; 0 1 1 0 1]
-// per tile, in the stride-1 output transform's walk (wino_output_for).
+// per tile, in the stride-1 output transform's walk (wino_output_for). Aᵀ m for len tiles, one
+// 5-entry column or row of M per tile, contiguous over the tiles: s0 = m0 + m1 + m3,
+// s1 = m1 + m2 + m4.
+inline void s2_output_rows(const float* __restrict m0, const float* __restrict m1, const float* __restrict m2,
+                           const float* __restrict m3, const float* __restrict m4, float* __restrict s0,
+                           float* __restrict s1, int len) {
+  for (int k = 0; k < len; ++k) {
+    s0[k] = m0[k] + m1[k] + m3[k];
+    s1[k] = m1[k] + m2[k] + m4[k];
+  }
+}
+// The same for a row of Aᵀ M, the two results interleaved: tile k's output columns at y[2k], y[2k + 1].
+inline void s2_output_cols(const float* __restrict m0, const float* __restrict m1, const float* __restrict m2,
+                           const float* __restrict m3, const float* __restrict m4, float* __restrict y, int len) {
+  for (int k = 0; k < len; ++k) {
+    y[2 * k] = m0[k] + m1[k] + m3[k];
+    y[2 * k + 1] = m1[k] + m2[k] + m4[k];
+  }
+}
 struct F2x3S2OutputTile {
   static constexpr int kOut = 2;
-  static void apply(const float* __restrict q, size_t ms, int k, float* const* rows) {
-    float s0[5], s1[5];
-    for (int c = 0; c < 5; ++c) {
-      const float m0 = q[(0 + c) * ms + k], m1 = q[(5 + c) * ms + k], m2 = q[(10 + c) * ms + k];
-      const float m3 = q[(15 + c) * ms + k], m4 = q[(20 + c) * ms + k];
-      s0[c] = m0 + m1 + m3;
-      s1[c] = m1 + m2 + m4;
-    }
-    float* __restrict row0 = rows[0];
-    float* __restrict row1 = rows[1];
-    row0[2 * k] = s0[0] + s0[1] + s0[3];
-    row0[2 * k + 1] = s0[1] + s0[2] + s0[4];
-    row1[2 * k] = s1[0] + s1[1] + s1[3];
-    row1[2 * k + 1] = s1[1] + s1[2] + s1[4];
+  static void apply_run(const float* q, size_t ms, int n, float* const* rows) {
+    alignas(64) float s[2][5][kWinoMaxTb];  // s[r][c][k] = (Aᵀ M)[r][c] of tile k
+    for (int c = 0; c < 5; ++c)
+      s2_output_rows(q + c * ms, q + (5 + c) * ms, q + (10 + c) * ms, q + (15 + c) * ms, q + (20 + c) * ms, s[0][c],
+                     s[1][c], n);
+    for (int r = 0; r < 2; ++r) s2_output_cols(s[r][0], s[r][1], s[r][2], s[r][3], s[r][4], rows[r], n);
   }
 };
 

@@ -53,22 +53,25 @@ inline void f4_row_part(const float* __restrict r0, const float* __restrict r1, 
     t5[j] = v.v5;
   }
 }
-// Column part for len (<= 16) tile columns of one row of T (its four phase arrays p), from tile
-// k0: V[6i + c] into d + c·xs. The full-panel case gets a constant trip count.
-[[gnu::noinline]] void f4_column_part(float* const* p, float* d, size_t xs, int k0, int len) {
-  const float *p0 = p[0] + k0, *p1 = p[1] + k0, *p2 = p[2] + k0, *p3 = p[3] + k0;
-  if (len == kF4Panel)
-    f4_row_part(p0, p1, p2, p3, p0 + 1, p1 + 1, d, d + xs, d + 2 * xs, d + 3 * xs, d + 4 * xs, d + 5 * xs, kF4Panel);
-  else
-    f4_row_part(p0, p1, p2, p3, p0 + 1, p1 + 1, d, d + xs, d + 2 * xs, d + 3 * xs, d + 4 * xs, d + 5 * xs, len);
+// Column part for len (<= 16) tile columns of the six rows of T (t[i]: row i's four phase
+// arrays), from tile k0: V[6i + c] into d + (6i + c)·xs. One call per panel run, not per row:
+// a run is 16 tiles, two vectors a line, so a call per row spent a third of its time on entry.
+// The full-panel case gets a constant trip count.
+[[gnu::noinline]] void f4_column_parts(float* const (*t)[4], float* d, size_t xs, int k0, int len) {
+  for (int i = 0; i < 6; ++i, d += 6 * xs) {
+    const float *p0 = t[i][0] + k0, *p1 = t[i][1] + k0, *p2 = t[i][2] + k0, *p3 = t[i][3] + k0;
+    if (len == kF4Panel)
+      f4_row_part(p0, p1, p2, p3, p0 + 1, p1 + 1, d, d + xs, d + 2 * xs, d + 3 * xs, d + 4 * xs, d + 5 * xs, kF4Panel);
+    else
+      f4_row_part(p0, p1, p2, p3, p0 + 1, p1 + 1, d, d + xs, d + 2 * xs, d + 3 * xs, d + 4 * xs, d + 5 * xs, len);
+  }
 }
 
-// WinoInput for F(4x4, 3x3): V[((ξ·P + q)·kc + cl)·16 + l], ξ = 6·row + column of the 6x6 patch.
+// WinoInput for F(4x4, 3x3) (V laid out as winograd_f2x3_transforms.h says), ξ = 6·row + column of the 6x6 patch.
 // `work` holds kWinoF4WorkRows·(kWinoMaxTb + 2) floats.
 void wino_f4_input_impl(const WinoInput& a) {
   const int h = a.h, w = a.w, tw = a.tw, kc = a.kc;
-  const int panels = (a.nt + kF4Panel - 1) / kF4Panel;
-  const size_t xi_stride = static_cast<size_t>(panels) * kc * kF4Panel;
+  const size_t xi_stride = wino_v_plane_floats(a.nt, kc);
   constexpr int kLen = kWinoMaxTb + 2;
   float* r[6][4];  // the six input rows split by phase
   float* t[6][4];  // the rows of T = Bᵀ d, by phase
@@ -88,31 +91,53 @@ void wino_f4_input_impl(const WinoInput& a) {
         f4_row_part(r[0][f], r[1][f], r[2][f], r[3][f], r[4][f], r[5][f], t[0][f], t[1][f], t[2][f], t[3][f],
                     t[4][f], t[5][f], n + 1);
       for_each_panel_run(a, ty, txa, n, cl, [&](float* dst, int k0, int len) {
-        for (int i = 0; i < 6; ++i) f4_column_part(t[i], dst + (6 * i) * xi_stride, xi_stride, k0, len);
+        f4_column_parts(t, dst, xi_stride, k0, len);
       });
     });
     zero_panel_tail(a, 36, xi_stride, cl);
   }
 }
 
-// Aᵀ m for one 6-entry column or row of M.
-inline void f4_output_row(float m0, float m1, float m2, float m3, float m4, float m5, float s[4]) {
-  const float a = m1 + m2, b = m1 - m2, c = m3 + m4, d = m3 - m4;
-  s[0] = m0 + a + c;
-  s[1] = b + 2.0f * d;
-  s[2] = a + 4.0f * c;
-  s[3] = b + 8.0f * d + m5;
+// Aᵀ m for len tiles at once, one 6-entry column or row of M per tile: s_r[k] from m_c[k]. Each
+// array is contiguous over the tiles (M is [ξ][co][tile]), so the loop vectorises across tiles;
+// the pointers are parameters so their __restrict holds.
+inline void f4_output_rows(const float* __restrict m0, const float* __restrict m1, const float* __restrict m2,
+                           const float* __restrict m3, const float* __restrict m4, const float* __restrict m5,
+                           float* __restrict s0, float* __restrict s1, float* __restrict s2,
+                           float* __restrict s3, int len) {
+  for (int k = 0; k < len; ++k) {
+    const float a = m1[k] + m2[k], b = m1[k] - m2[k], c = m3[k] + m4[k], d = m3[k] - m4[k];
+    s0[k] = m0[k] + a + c;
+    s1[k] = b + 2.0f * d;
+    s2[k] = a + 4.0f * c;
+    s3[k] = b + 8.0f * d + m5[k];
+  }
+}
+// The same for a row of Aᵀ M, its four results interleaved: tile k's output columns at
+// y[4k .. 4k + 3].
+inline void f4_output_cols(const float* __restrict m0, const float* __restrict m1, const float* __restrict m2,
+                           const float* __restrict m3, const float* __restrict m4, const float* __restrict m5,
+                           float* __restrict y, int len) {
+  for (int k = 0; k < len; ++k) {
+    const float a = m1[k] + m2[k], b = m1[k] - m2[k], c = m3[k] + m4[k], d = m3[k] - m4[k];
+    y[4 * k] = m0[k] + a + c;
+    y[4 * k + 1] = b + 2.0f * d;
+    y[4 * k + 2] = a + 4.0f * c;
+    y[4 * k + 3] = b + 8.0f * d + m5[k];
+  }
 }
 
-// y = Aᵀ M A for one tile, its four output rows into rows[r] at 4k .. 4k + 3.
+// y = Aᵀ M A for the n tiles of a row segment (M of tile k at q[ξ·ms + k]), their four output
+// rows into rows[r] at 4k .. 4k + 3: first Aᵀ M for every tile (its six columns), then · A.
 struct F4x3OutputTile {
   static constexpr int kOut = 4;
-  static void apply(const float* __restrict q, size_t ms, int k, float* const* rows) {
-    float s[6][4];  // s[c][r] = (Aᵀ M)[r][c]
+  static void apply_run(const float* q, size_t ms, int n, float* const* rows) {
+    alignas(64) float s[4][6][kWinoMaxTb];  // s[r][c][k] = (Aᵀ M)[r][c] of tile k
     for (int c = 0; c < 6; ++c)
-      f4_output_row(q[(0 + c) * ms + k], q[(6 + c) * ms + k], q[(12 + c) * ms + k], q[(18 + c) * ms + k],
-                    q[(24 + c) * ms + k], q[(30 + c) * ms + k], s[c]);
-    for (int r = 0; r < 4; ++r) f4_output_row(s[0][r], s[1][r], s[2][r], s[3][r], s[4][r], s[5][r], rows[r] + 4 * k);
+      f4_output_rows(q + c * ms, q + (6 + c) * ms, q + (12 + c) * ms, q + (18 + c) * ms, q + (24 + c) * ms,
+                     q + (30 + c) * ms, s[0][c], s[1][c], s[2][c], s[3][c], n);
+    for (int r = 0; r < 4; ++r)
+      f4_output_cols(s[r][0], s[r][1], s[r][2], s[r][3], s[r][4], s[r][5], rows[r], n);
   }
 };
 

@@ -84,14 +84,14 @@ if(CMAKE_BUILD_TYPE MATCHES "^(Release|RelWithDebInfo)$" AND NOT CMAKE_CXX_FLAGS
   set(osmi_hot_loop_args --objdump ${CMAKE_OBJDUMP} --also f16w_tile)
   if(CMAKE_SYSTEM_PROCESSOR MATCHES "aarch64|arm64")
     list(APPEND osmi_hot_loop_args --skip ScalarKernel --max-stores 2)  # 6x16 NEON: 29 of 32 q regs
-    list(APPEND osmi_hot_loop_args --packed "column_part(")  # Winograd input transform vectorised
+    list(APPEND osmi_hot_loop_args --packed "column_parts(")  # Winograd input transform vectorised
   elseif(CMAKE_SYSTEM_PROCESSOR MATCHES "^arm")
     # 16 q registers. No --packed: armv7 NEON flushes denormals, so GCC never auto-vectorises
     # IEEE float code there; the Winograd transforms run scalar on armhf by design.
     list(APPEND osmi_hot_loop_args --skip ScalarKernel --max-stores 4)
   else()
     list(APPEND osmi_hot_loop_args --whole-body Avx512Kernel<)  # 32 zmm: no spill anywhere
-    list(APPEND osmi_hot_loop_args --packed "column_part(")  # Winograd input transform vectorised
+    list(APPEND osmi_hot_loop_args --packed "column_parts(")  # Winograd input transform vectorised
   endif()
   add_test(NAME kernels.hot_loops_keep_accumulators_in_registers
            COMMAND ${OSMI_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/check_hot_loops.py
