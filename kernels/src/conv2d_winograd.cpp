@@ -7,7 +7,7 @@
 // range of 12-channel tiles, one pool task):
 //   input transform of every 256-channel K block: V[ξ][ci][tile] for the block's tiles, as
 //     16-tile panels (scratch; kept for the chunk when <= 10 MiB, else redone per sub-block;
-//     with several threads and one tile block, done once by all threads into shared scratch)
+//     with several threads and fewer tile blocks than chunks, done once by all threads into shared scratch)
 //   for each sub-block of <= 192 output channels:
 //     for each K block, ξ, 32-tile (AVX-512) / 16-tile column tile, channel tile:
 //       micro-kernel, C = M[ξ][co][tile] (scratch, ldc = tiles per block), A = U_ξ, B = V_ξ
@@ -40,6 +40,9 @@ constexpr int kMaxTb = 64;           // tiles per block
 constexpr int kMaxSingleTb = detail::kWinoMaxTb;
 constexpr int kCoSubTiles = 16;      // channel tiles per M pass (192 channels)
 constexpr int kPanel = 16;
+// With several threads, at least this many chunks per thread (a slow or preempted core costs a
+// chunk, not a share): where the tile blocks are fewer, the output channels are split too.
+constexpr int kChunksPerThread = 4;
 // V of every input channel is kept for the whole tile block (transformed once, reused by every
 // channel sub-block) when it fits in this much (L3: the micro-kernels then read each V slice
 // from memory once per sub-block and reuse it from L1 over the sub-block's channel tiles; the
@@ -88,11 +91,13 @@ TileBlocking tile_blocking(int ntiles) {
 // (shared_v) at the start, then one slice of `total` floats per thread.
 struct ScratchLayout {
   bool keep_v;     // V of all K blocks kept (see kVKeepBytes)
-  // A single tile block split over channel chunks on several threads: the threads transform V
-  // once into the shared region (each a share of the input channels), then every chunk reads it,
-  // instead of each chunk transforming all of it again (the fusion's 15x20 convs at 2 threads).
+  // Tile blocks split over channel chunks on several threads (fewer blocks than kChunksPerThread
+  // per thread): the threads first transform V once into the shared region (each a share of one
+  // block's input channels), then every chunk reads its block's, instead of each channel chunk
+  // transforming its block again (the fusion's 15x20 convs, and dn6's five F(4x4) blocks, at
+  // 2 threads).
   bool shared_v;
-  size_t shared;   // floats of the shared region (0 unless shared_v)
+  size_t shared;   // floats of the shared region (0 unless shared_v): V of every block
   size_t v_block;  // floats of one K block's V: planes · tb · kc
   size_t v, m, work, total;  // per-thread offsets and slice size
 };
@@ -105,8 +110,10 @@ ScratchLayout scratch_layout(const Conv2dShape& s, WinoTile tile, const TileBloc
   l.v_block = planes * detail::wino_v_plane_floats(tbk.tb, kc);
   const bool fits = l.v_block * kblocks * sizeof(float) <= kVKeepBytes;
   l.keep_v = kblocks > 1 || ceil_div(s.cout, kTile) > kCoSubTiles ? fits : true;
-  l.shared_v = threads > 1 && tbk.blocks == 1 && ceil_div(s.cout, kTile) > 1 && fits;
-  l.shared = l.shared_v ? l.v_block * kblocks : 0;
+  const size_t all_blocks = l.v_block * kblocks * tbk.blocks;
+  l.shared_v = threads > 1 && tbk.blocks < kChunksPerThread * threads && ceil_div(s.cout, kTile) > 1 &&
+               all_blocks * sizeof(float) <= kVKeepBytes;
+  l.shared = l.shared_v ? all_blocks : 0;
   l.v = 0;
   l.m = l.v + (l.shared_v ? 0 : l.v_block * (l.keep_v ? kblocks : 1));
   l.work = l.m + planes * m_plane_floats(cs, tbk.tb);
@@ -135,7 +142,8 @@ struct WinoJob {
   ScratchLayout sl;
   TileBlocking tbk;
   int co_tiles, co_blocks;
-  int v_shares;  // shared_v: input-channel shares of the transform phase
+  int kblocks;   // K blocks of kc input channels
+  int v_shares;  // shared_v: input-channel shares per tile block in the transform phase
 };
 
 void wino_chunk(const WinoJob& j, int chunk, int thread) {
@@ -155,7 +163,7 @@ void wino_chunk(const WinoJob& j, int chunk, int thread) {
 
   detail::WinoInput in{j.x, j.s.h, j.s.w, j.tw, t0, nt, 0, 0, 0, 0, nullptr, base + j.sl.work};
   auto v_of = [&](int kb) {
-    if (j.sl.shared_v) return j.scratch + kb * j.sl.v_block;
+    if (j.sl.shared_v) return j.scratch + (static_cast<size_t>(tbi) * j.kblocks + kb) * j.sl.v_block;
     return base + j.sl.v + (j.sl.keep_v ? kb : 0) * j.sl.v_block;
   };
   auto transform = [&](int ci0) {
@@ -404,6 +412,7 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
   j.tw = tiles_w(s, tile);
   j.ntiles = j.th * j.tw;
   j.kc = std::min(kKc, std::max(s.cin, 1));
+  j.kblocks = ceil_div(std::max(s.cin, 1), j.kc);
   j.x = x;
   j.u = packed_u;
   j.bias = bias;
@@ -425,10 +434,10 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
     return;
   }
   if (threads > 1) {
-    // At least 4 chunks per thread, splitting channels where the tile blocks are fewer: dn8's
-    // 300 tiles are 5 blocks, 3 + 2 on 2 threads without the split (each channel chunk then
-    // transforms its block's V again: ~1/cout of the work).
-    const int want = 4 * threads;
+    // kChunksPerThread, splitting channels where the tile blocks are fewer: dn6's 300 F(4x4)
+    // tiles are 5 blocks, 3 + 2 on 2 threads without the split (the channel chunks share their
+    // block's V: shared_v).
+    const int want = kChunksPerThread * threads;
     if (j.tbk.blocks < want) j.co_blocks = std::min(j.co_tiles, ceil_div(want, j.tbk.blocks));
   }
   const int chunks = j.tbk.blocks * j.co_blocks;
@@ -438,27 +447,30 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
     return;
   }
   if (j.sl.shared_v) {
-    // Phase 1: the input channels in 2·threads shares, each transformed into the shared V.
-    j.v_shares = std::min(s.cin, 2 * threads);
-    auto transform_share = [](void* c, int share, int thread) {
+    // Phase 1: each tile block's input channels in shares (2·threads tasks in all, at least),
+    // each transformed into the block's part of the shared V.
+    j.v_shares = std::min(s.cin, ceil_div(2 * threads, j.tbk.blocks));
+    auto transform_share = [](void* c, int task, int thread) {
       const WinoJob& jj = *static_cast<const WinoJob*>(c);
-      const int parts = jj.v_shares;
+      const int parts = jj.v_shares, tbi = task / parts, share = task % parts;
+      const int t0 = tbi * jj.tbk.tb;
       const int c0 = static_cast<int>(int64_t(jj.s.cin) * share / parts);
       const int c1 = static_cast<int>(int64_t(jj.s.cin) * (share + 1) / parts);
       float* work = jj.scratch + jj.sl.shared + jj.sl.total * thread + jj.sl.work;
-      detail::WinoInput in{jj.x, jj.s.h, jj.s.w, jj.tw, 0, jj.ntiles, 0, 0, 0, 0, nullptr, work};
+      detail::WinoInput in{jj.x, jj.s.h, jj.s.w, jj.tw, t0, std::min(jj.tbk.tb, jj.ntiles - t0), 0, 0, 0, 0,
+                           nullptr, work};
       for (int ci = c0; ci < c1;) {
         const int kb = ci / jj.kc;
         in.ci0 = kb * jj.kc;
         in.kc = std::min(jj.kc, jj.s.cin - in.ci0);
         in.cl0 = ci - in.ci0;
         in.cl1 = std::min(c1, in.ci0 + in.kc) - in.ci0;
-        in.v = jj.scratch + kb * jj.sl.v_block;
+        in.v = jj.scratch + (static_cast<size_t>(tbi) * jj.kblocks + kb) * jj.sl.v_block;
         jj.input(in);
         ci = in.ci0 + in.cl1;
       }
     };
-    pool->run_indexed(j.v_shares, transform_share, &j);
+    pool->run_indexed(j.v_shares * j.tbk.blocks, transform_share, &j);
   }
   pool->run_indexed(chunks, body, &j);
 }

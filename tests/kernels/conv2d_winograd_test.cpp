@@ -343,15 +343,16 @@ TEST(Conv2dWinograd, EveryIsaMatchesReferenceThreaded) {
 }
 
 TEST(Conv2dWinograd, ResultIsBitIdenticalForAnyThreadCount) {
-  // 180 tiles: 2 tile blocks; and 80 tiles: one block whose V the threads transform together
-  // (shared), over 2 K blocks.
-  // The same tile grids at stride 2 and by F(4x4, 3x3).
+  // 180 tiles: 3 tile blocks, and 80 tiles: one block, each with its channels split over chunks
+  // and its V transformed once by all threads together (shared), over 1 and 2 K blocks; the
+  // same tile grids at stride 2 and by F(4x4, 3x3). 1 thread transforms per chunk instead.
   struct Grid {
     k::Conv2dShape s;
     k::WinoTile tile;
   };
   const auto f2 = k::WinoTile::k2x2, f4 = k::WinoTile::k4x4;
   for (const auto& [s, tile] : {Grid{{140, 23, 29, 50, 3, 1}, f2}, Grid{{300, 15, 20, 40, 3, 1}, f2},
+                                Grid{{300, 23, 29, 50, 3, 1}, f2},
                                 Grid{{140, 45, 57, 50, 3, 2}, f2}, Grid{{300, 30, 40, 40, 3, 2}, f2},
                                 Grid{{140, 45, 57, 50, 3, 1}, f4}, Grid{{300, 30, 40, 40, 3, 1}, f4}}) {
   auto x = rnd(size_t(s.cin) * s.h * s.w, 7), w = rnd(size_t(s.cout) * s.cin * 9, 8), b = rnd(s.cout, 9);
