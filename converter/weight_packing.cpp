@@ -105,8 +105,7 @@ Status add_winograd_weights(graph::Graph* g, int* added) {
     const kernels::WinoTile tile = kernels::conv_winograd_tile(cs);
     const int64_t patch = kernels::conv_winograd_patch(cs.stride, tile);
     u.shape = {w.shape[0], w.shape[1], patch, patch};
-    u.packing = tile == kernels::WinoTile::k4x4 ? format::kPackingWinogradF4x3
-                                                : format::winograd_packing_for_stride(cs.stride);
+    u.packing = format::winograd_packing_of_patch(static_cast<int>(patch));
     if (!w.data.empty()) {
       if (static_cast<int64_t>(w.data.size()) != w.numel())
         return Status(StatusCode::kInternal, "winograd: weight '" + w.name + "' has no data");

@@ -334,8 +334,7 @@ int GraphBuilder::add_winograd_u(const std::string& op_name, int stride, kernels
     kernels::pack_conv_weight_winograd(cs, values(op->weights[0]), u.data(), nullptr, tile);
   const int64_t patch = kernels::conv_winograd_patch(stride, tile);
   const int t = weight_values(op_name + ".u", {ws[0], ws[1], patch, patch}, std::move(u));
-  tensors[t].packing = tile == kernels::WinoTile::k4x4 ? format::kPackingWinogradF4x3
-                                                       : format::winograd_packing_for_stride(stride);
+  tensors[t].packing = format::winograd_packing_of_patch(static_cast<int>(patch));
   tensors[t].size_override = static_cast<int64_t>(tensors[t].values.size() * 4);
   op->weights.push_back(t);  // ops is not resized by adding a tensor: op stays valid
   return t;

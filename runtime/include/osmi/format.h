@@ -62,6 +62,15 @@ inline constexpr bool winograd_packing_fits_stride(uint32_t p, int stride) {
 inline constexpr int winograd_packing_patch(uint32_t p) {
   return p == kPackingWinogradF2x3 ? 4 : p == kPackingWinogradF2x3S2 ? 5 : p == kPackingWinogradF4x3 ? 6 : 0;
 }
+// Its inverse: the packing that stores a U of this patch side (kernels::conv_winograd_patch of
+// the conv's stride and tile; 0: none).
+inline constexpr uint32_t winograd_packing_of_patch(int side) {
+  return side == 4 ? kPackingWinogradF2x3 : side == 5 ? kPackingWinogradF2x3S2 : side == 6 ? kPackingWinogradF4x3 : 0;
+}
+static_assert(winograd_packing_of_patch(winograd_packing_patch(kPackingWinogradF2x3)) == kPackingWinogradF2x3 &&
+              winograd_packing_of_patch(winograd_packing_patch(kPackingWinogradF2x3S2)) == kPackingWinogradF2x3S2 &&
+              winograd_packing_of_patch(winograd_packing_patch(kPackingWinogradF4x3)) == kPackingWinogradF4x3 &&
+              winograd_packing_of_patch(3) == 0);
 
 struct FileHeader {
   char magic[8];
