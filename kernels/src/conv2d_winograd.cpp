@@ -87,18 +87,26 @@ TileBlocking tile_blocking(int ntiles) {
   return {tb, ceil_div(ntiles, tb)};
 }
 
+// Output-channel chunks per tile block: with several threads at least kChunksPerThread chunks per
+// thread, splitting the channels where the tile blocks are fewer (dn6's 300 F(4x4) tiles are 5
+// blocks, 3 + 2 on 2 threads without the split). One place for the choice: scratch_layout shares
+// V exactly where it splits.
+int channel_blocks(const TileBlocking& tbk, int co_tiles, int threads) {
+  const int want = kChunksPerThread * threads;
+  return threads > 1 && tbk.blocks < want ? std::min(co_tiles, ceil_div(want, tbk.blocks)) : 1;
+}
+
 // Scratch, in floats, each part a multiple of 16 floats (64-byte aligned offsets): a shared V
 // (shared_v) at the start, then one slice of `total` floats per thread.
 struct ScratchLayout {
   bool keep_v;     // V of all K blocks kept (see kVKeepBytes)
-  // Tile blocks split over channel chunks on several threads (fewer blocks than kChunksPerThread
-  // per thread): the threads first transform V once into the shared region (each a share of one
-  // block's input channels), then every chunk reads its block's, instead of each channel chunk
-  // transforming its block again (the fusion's 15x20 convs, and dn6's five F(4x4) blocks, at
-  // 2 threads).
+  // Tile blocks split over channel chunks (channel_blocks > 1): the threads first transform V
+  // once into the shared region (each a share of one block's input channels), then every chunk
+  // reads its block's, instead of each channel chunk transforming its block again (the fusion's
+  // 15x20 convs, and dn6's five F(4x4) blocks, at 2 threads).
   bool shared_v;
   size_t shared;   // floats of the shared region (0 unless shared_v): V of every block
-  size_t v_block;  // floats of one K block's V: planes · tb · kc
+  size_t v_block;  // floats of one K block's V: planes · wino_v_plane_floats(tb, kc)
   size_t v, m, work, total;  // per-thread offsets and slice size
 };
 ScratchLayout scratch_layout(const Conv2dShape& s, WinoTile tile, const TileBlocking& tbk, int threads) {
@@ -111,7 +119,7 @@ ScratchLayout scratch_layout(const Conv2dShape& s, WinoTile tile, const TileBloc
   const bool fits = l.v_block * kblocks * sizeof(float) <= kVKeepBytes;
   l.keep_v = kblocks > 1 || ceil_div(s.cout, kTile) > kCoSubTiles ? fits : true;
   const size_t all_blocks = l.v_block * kblocks * tbk.blocks;
-  l.shared_v = threads > 1 && tbk.blocks < kChunksPerThread * threads && ceil_div(s.cout, kTile) > 1 &&
+  l.shared_v = channel_blocks(tbk, ceil_div(s.cout, kTile), threads) > 1 &&
                all_blocks * sizeof(float) <= kVKeepBytes;
   l.shared = l.shared_v ? all_blocks : 0;
   l.v = 0;
@@ -424,7 +432,7 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
   j.tbk = tile_blocking(j.ntiles);
   j.sl = scratch_layout(s, tile, j.tbk, threads);
   j.co_tiles = ceil_div(s.cout, kTile);
-  j.co_blocks = 1;
+  j.co_blocks = channel_blocks(j.tbk, j.co_tiles, threads);
   if (s.cin <= 0) {  // no taps: bias and activation only (conv2d_ref's empty sum)
     for (int co = 0; co < s.cout; ++co)
       for (size_t p = 0; p < static_cast<size_t>(j.oh) * j.ow; ++p) {
@@ -432,13 +440,6 @@ void conv2d_winograd(const Conv2dShape& s, const float* x, const float* packed_u
         y[i] = apply_act(bias ? bias[co] : 0.0f, act, slope) + (residual ? residual[i] : 0.0f);
       }
     return;
-  }
-  if (threads > 1) {
-    // kChunksPerThread, splitting channels where the tile blocks are fewer: dn6's 300 F(4x4)
-    // tiles are 5 blocks, 3 + 2 on 2 threads without the split (the channel chunks share their
-    // block's V: shared_v).
-    const int want = kChunksPerThread * threads;
-    if (j.tbk.blocks < want) j.co_blocks = std::min(j.co_tiles, ceil_div(want, j.tbk.blocks));
   }
   const int chunks = j.tbk.blocks * j.co_blocks;
   auto body = [](void* c, int chunk, int thread) { wino_chunk(*static_cast<const WinoJob*>(c), chunk, thread); };

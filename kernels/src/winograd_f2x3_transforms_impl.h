@@ -92,7 +92,7 @@ inline void column_part_run(const float* __restrict o, const float* __restrict e
   }
 }
 // The four rows of T (O[i], E[i]: row i at odd and even positions) for one panel run: V[4i + c]
-// into d + (4i + c)·xs (one call per run: a call per row spent much of its time on entry).
+// into d + (4i + c)·xs, one call per panel run.
 [[gnu::noinline]] void column_parts(float* const* O, float* const* E, float* d, size_t xs, int k0, int len) {
   for (int i = 0; i < 4; ++i, d += 4 * xs) {
     if (len == kWinoPanel)
@@ -144,7 +144,8 @@ void wino_input_impl(const WinoInput& a) {
       // Column part, tile column tx = txa + k reading T(2tx − 1 .. 2tx + 2) = O[k], E[k], O[k+1],
       // E[k+1]: V[4i] = O[k] − O[k+1], V[4i+1] = E[k] + O[k+1], V[4i+2] = O[k+1] − E[k],
       // V[4i+3] = E[k] − E[k+1]; written in runs that stay inside one 16-tile panel.
-      for_each_panel_run(a, ty, txa, n, cl, [&](float* dst, int k0, int len) { column_parts(O, E, dst, xi_stride, k0, len); });
+      for_each_panel_run(a, ty, txa, n, cl,
+                         [&](float* dst, int k0, int len) { column_parts(O, E, dst, xi_stride, k0, len); });
     });
     zero_panel_tail(a, 16, xi_stride, cl);
   }

@@ -54,9 +54,8 @@ inline void f4_row_part(const float* __restrict r0, const float* __restrict r1, 
   }
 }
 // Column part for len (<= 16) tile columns of the six rows of T (t[i]: row i's four phase
-// arrays), from tile k0: V[6i + c] into d + (6i + c)·xs. One call per panel run, not per row:
-// a run is 16 tiles, two vectors a line, so a call per row spent a third of its time on entry.
-// The full-panel case gets a constant trip count.
+// arrays), from tile k0: V[6i + c] into d + (6i + c)·xs, one call per panel run (a run is only
+// 16 tiles, two vectors a line). The full-panel case gets a constant trip count.
 [[gnu::noinline]] void f4_column_parts(float* const (*t)[4], float* d, size_t xs, int k0, int len) {
   for (int i = 0; i < 6; ++i, d += 6 * xs) {
     const float *p0 = t[i][0] + k0, *p1 = t[i][1] + k0, *p2 = t[i][2] + k0, *p3 = t[i][3] + k0;
