@@ -135,6 +135,48 @@ NextSlice next_slice(const GemmJob& j, int ks0, int ksz, int kb, int ct, int c_t
   return s;
 }
 
+// One row of x (a GEMV, or a chunk's last row): the table's GEMV kernel over groups of full
+// panels, whole K per call, into a stack tile that gemv_finish then writes to y; a last partial
+// panel goes through the one-row micro-kernel as before. Every element is the same FMA chain as
+// on the general path, so which path ran never shows in the result.
+void gemv_chunk(const GemmJob& j, int row, int col_begin, int col_end) {
+  const UkTable& t = *j.t;
+  const GemmEpilogue& ep = *j.ep;
+  const size_t panel_floats = static_cast<size_t>(kGemmNr) * j.k;
+  const float* a = j.x + static_cast<size_t>(row) * j.ldx;
+  float* y = j.y + static_cast<size_t>(row) * j.ldy;
+  const float* res = ep.residual ? ep.residual + static_cast<size_t>(row) * ep.ldr : nullptr;
+  const int full_end = col_begin + (col_end - col_begin) / kGemmNr * kGemmNr;
+  int col0 = col_begin;
+  alignas(64) float acc[detail::kGemvMaxPanels * kGemmNr];
+  while (col0 < full_end) {
+    const int panels = std::min(t.gemv_panels, (full_end - col0) / kGemmNr);
+    t.gemv(j.k, a, j.w + col0 / kGemmNr * panel_floats, panel_floats, panels, acc);
+    detail::gemv_finish(acc, panels * kGemmNr, ep.bias ? ep.bias + col0 : nullptr,
+                        res ? res + col0 : nullptr, ep.act, ep.slope, y + col0);
+    col0 += panels * kGemmNr;
+  }
+  if (col0 >= col_end) return;
+  UkArgs g{};
+  g.kc = j.k;
+  g.a = a;
+  g.a_stride = 1;
+  g.b = j.w + col0 / kGemmNr * panel_floats;
+  g.b_panel = panel_floats;
+  g.c = y + col0;
+  g.ldc = static_cast<size_t>(j.ldy);
+  g.ncols = col_end - col0;
+  g.load_c = false;
+  g.epilogue = true;
+  g.bias = ep.bias ? ep.bias + col0 : nullptr;
+  g.bias_per_row = false;
+  g.res = res ? res + col0 : nullptr;
+  g.ldr = static_cast<size_t>(ep.ldr);
+  g.act = ep.act;
+  g.slope = ep.slope;
+  t.fn[0][1](g);
+}
+
 void gemm_chunk(const GemmJob& j, int chunk, int thread, float* pack) {
   const UkTable& t = *j.t;
   const GemmPlan& pl = j.plan;
@@ -152,6 +194,8 @@ void gemm_chunk(const GemmJob& j, int chunk, int thread, float* pack) {
   if (rows <= 0) return;
   // One row is already laid out as the kernel wants ([kc][1]); skip the copy (GEMV).
   const bool direct = rows == 1;
+  if (direct && t.gemv)
+    return gemv_chunk(j, r_begin, c_tile_begin * pl.tile_cols, std::min(j.n, c_tile_end * pl.tile_cols));
   const size_t sub_block = static_cast<size_t>(rows) * kKc;  // floats per packed K block
 
   // K super-blocks of j.ks (a multiple of kKc): x[rows][super-block] is packed once, then each

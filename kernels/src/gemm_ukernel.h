@@ -79,6 +79,17 @@ template <class Step>
 
 using UkFn = void (*)(const UkArgs&);
 
+// One-row (GEMV) kernel, for the m = 1 GEMMs (the SBAE's K/V projections of its one-token
+// memory, lang_proj): for `panels` full panels (1..gemv_panels of the table),
+//   c[16p + j] = sum over kk < kc of a[kk] * b[p * b_panel + 16 kk + j],
+// each element one multiply-add chain in increasing kk from 0, exactly as the micro-kernels
+// compute it, so the result equals the one-row micro-kernel's bit for bit. The one-row
+// micro-kernel keeps 2 (AVX2) or 4 (NEON) accumulator chains and waits on the FMA latency
+// (4 cycles) at every k step; several panels at once keep 2-4x as many chains in flight. No
+// epilogue: the driver applies it (gemv_finish).
+using GemvFn = void (*)(int kc, const float* a, const float* b, size_t b_panel, int panels, float* c);
+inline constexpr int kGemvMaxPanels = 4;
+
 // The kernels of one ISA: fn[np - 1][mr] for mr in 1..mr_max, np in 1..np_max.
 struct UkTable {
   Isa isa;
@@ -86,7 +97,24 @@ struct UkTable {
   int np_max;
   int kc;  // K block: A tile (kc x mr_max) stays in L1, a weight block (kc x ~1024) in L2
   UkFn fn[2][kMaxMr + 1];
+  GemvFn gemv = nullptr;  // nullptr: one-row GEMMs use fn[.][1]
+  int gemv_panels = 0;    // <= kGemvMaxPanels
 };
+
+// The GEMV epilogue, element by element as the micro-kernels apply theirs (acc + bias, the
+// activation, then the residual; apply_act matches their vector forms bit for bit, sigmoid
+// included: they finish it with the same scalar function). acc and c may not overlap; res may
+// be c.
+inline void gemv_finish(const float* acc, int ncols, const float* bias, const float* res, Act act,
+                        float slope, float* c) {
+  for (int j = 0; j < ncols; ++j) {
+    float v = acc[j];
+    if (bias) v += bias[j];
+    v = apply_act(v, act, slope);
+    if (res) v += res[j];
+    c[j] = v;
+  }
+}
 
 const UkTable& ukernels_scalar();
 #if OSMI_KERNELS_X86
@@ -116,12 +144,24 @@ inline void finish_sigmoid_tile(const UkArgs& g, int mr) {
 // Builds fn[np-1][mr] = K<MR, NP>::run for MR = 1..MaxMr, NP = 1..MaxNp at compile time.
 template <template <int, int> class K, int MaxMr, int MaxNp>
 constexpr UkTable make_table(Isa isa, int kc) {
-  UkTable t{isa, MaxMr, MaxNp, kc, {}};
+  UkTable t{isa, MaxMr, MaxNp, kc, {}, nullptr, 0};
   [&]<int... I>(std::integer_sequence<int, I...>) {
     ((t.fn[0][I + 1] = &K<I + 1, 1>::run), ...);
     if constexpr (MaxNp >= 2) ((t.fn[1][I + 1] = &K<I + 1, 2>::run), ...);
   }(std::make_integer_sequence<int, MaxMr>{});
   return t;
 }
+
+constexpr UkTable with_gemv(UkTable t, GemvFn gemv, int panels) {
+  t.gemv = gemv;
+  t.gemv_panels = panels;
+  return t;
+}
+
+#if OSMI_KERNELS_X86
+// Also the AVX-512 table's: per element the same FMA chain, and a one-row product is bound by
+// the weight stream, not by the vector width.
+void gemv_avx2(int kc, const float* a, const float* b, size_t b_panel, int panels, float* c);
+#endif
 
 }  // namespace osmi::kernels::detail

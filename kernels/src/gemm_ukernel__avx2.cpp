@@ -114,10 +114,43 @@ struct Avx2Kernel {
   }
 };
 
+// P panels of one row: 2P accumulator chains (8 at P = 4, the FMA latency x the 2 FMA ports).
+// The loads are FMA memory operands, so 2P + 1 registers suffice.
+template <int P>
+void gemv_panels(int kc, const float* a, const float* b, size_t b_panel, float* c) {
+  __m256 acc[P][2];
+#pragma GCC unroll 4
+  for (int p = 0; p < P; ++p) acc[p][0] = acc[p][1] = _mm256_setzero_ps();
+  for (int kk = 0; kk < kc; ++kk) {
+    const __m256 av = _mm256_broadcast_ss(a + kk);
+#pragma GCC unroll 4
+    for (int p = 0; p < P; ++p) {
+      const float* bp = b + p * b_panel + 16 * static_cast<size_t>(kk);
+      acc[p][0] = _mm256_fmadd_ps(av, _mm256_loadu_ps(bp), acc[p][0]);
+      acc[p][1] = _mm256_fmadd_ps(av, _mm256_loadu_ps(bp + 8), acc[p][1]);
+    }
+  }
+#pragma GCC unroll 4
+  for (int p = 0; p < P; ++p) {
+    _mm256_storeu_ps(c + 16 * p, acc[p][0]);
+    _mm256_storeu_ps(c + 16 * p + 8, acc[p][1]);
+  }
+}
+
 }  // namespace
 
+void gemv_avx2(int kc, const float* a, const float* b, size_t b_panel, int panels, float* c) {
+  static_assert(kGemvMaxPanels == 4);
+  switch (panels) {
+    case 1: return gemv_panels<1>(kc, a, b, b_panel, c);
+    case 2: return gemv_panels<2>(kc, a, b, b_panel, c);
+    case 3: return gemv_panels<3>(kc, a, b, b_panel, c);
+    default: return gemv_panels<4>(kc, a, b, b_panel, c);
+  }
+}
+
 const UkTable& ukernels_avx2() {
-  static constexpr UkTable t = make_table<Avx2Kernel, 6, 1>(Isa::Avx2, 256);
+  static constexpr UkTable t = with_gemv(make_table<Avx2Kernel, 6, 1>(Isa::Avx2, 256), &gemv_avx2, 4);
   return t;
 }
 

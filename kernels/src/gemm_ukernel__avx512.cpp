@@ -111,7 +111,7 @@ struct Avx512Kernel {
 }  // namespace
 
 const UkTable& ukernels_avx512() {
-  static constexpr UkTable t = make_table<Avx512Kernel, 12, 2>(Isa::Avx512, 256);
+  static constexpr UkTable t = with_gemv(make_table<Avx512Kernel, 12, 2>(Isa::Avx512, 256), &gemv_avx2, 4);
   return t;
 }
 

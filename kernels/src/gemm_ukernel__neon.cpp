@@ -89,13 +89,57 @@ struct NeonKernel {
   }
 };
 
+// P panels of one row: 4P accumulator chains (the one-row micro-kernel has 4).
+template <int P>
+void gemv_panels(int kc, const float* a, const float* b, size_t b_panel, float* c) {
+  float32x4_t acc[P][4];
+#pragma GCC unroll 4
+  for (int p = 0; p < P; ++p)
+#pragma GCC unroll 4
+    for (int q = 0; q < 4; ++q) acc[p][q] = vdupq_n_f32(0.0f);
+  for (int kk = 0; kk < kc; ++kk) {
+    const float ak = a[kk];
+#pragma GCC unroll 4
+    for (int p = 0; p < P; ++p) {
+      const float* bp = b + p * b_panel + 16 * static_cast<size_t>(kk);
+#pragma GCC unroll 4
+      for (int q = 0; q < 4; ++q) acc[p][q] = fma_n(acc[p][q], vld1q_f32(bp + 4 * q), ak);
+    }
+  }
+#pragma GCC unroll 4
+  for (int p = 0; p < P; ++p)
+#pragma GCC unroll 4
+    for (int q = 0; q < 4; ++q) vst1q_f32(c + 16 * p + 4 * q, acc[p][q]);
+}
+
+// aarch64: up to 4 panels (16 accumulators of 32 q registers); 32-bit ARM: 2 (8 of 16).
+#if defined(__aarch64__)
+constexpr int kNeonGemvPanels = 4;
+#else
+constexpr int kNeonGemvPanels = 2;
+#endif
+static_assert(kNeonGemvPanels <= kGemvMaxPanels);
+
+void gemv_neon(int kc, const float* a, const float* b, size_t b_panel, int panels, float* c) {
+  switch (panels) {
+    case 1: return gemv_panels<1>(kc, a, b, b_panel, c);
+#if defined(__aarch64__)
+    case 2: return gemv_panels<2>(kc, a, b, b_panel, c);
+    case 3: return gemv_panels<3>(kc, a, b, b_panel, c);
+    default: return gemv_panels<4>(kc, a, b, b_panel, c);
+#else
+    default: return gemv_panels<2>(kc, a, b, b_panel, c);
+#endif
+  }
+}
+
 }  // namespace
 
 const UkTable& ukernels_neon() {
 #if defined(__aarch64__)
-  static constexpr UkTable t = make_table<NeonKernel, 6, 1>(Isa::Neon, 256);
+  static constexpr UkTable t = with_gemv(make_table<NeonKernel, 6, 1>(Isa::Neon, 256), &gemv_neon, kNeonGemvPanels);
 #else
-  static constexpr UkTable t = make_table<NeonKernel, 2, 1>(Isa::Neon, 256);
+  static constexpr UkTable t = with_gemv(make_table<NeonKernel, 2, 1>(Isa::Neon, 256), &gemv_neon, kNeonGemvPanels);
 #endif
   return t;
 }

@@ -81,7 +81,7 @@ gtest_discover_tests(osmi_attention_alloc_test TEST_PREFIX "kernels." DISCOVERY_
 # kernels library). Only optimised, uninstrumented builds: sanitizers and -O0 spill by design.
 if(CMAKE_BUILD_TYPE MATCHES "^(Release|RelWithDebInfo)$" AND NOT CMAKE_CXX_FLAGS MATCHES "-fsanitize"
    AND CMAKE_OBJDUMP)
-  set(osmi_hot_loop_args --objdump ${CMAKE_OBJDUMP} --also f16w_tile)
+  set(osmi_hot_loop_args --objdump ${CMAKE_OBJDUMP} --also f16w_tile --also gemv_)
   if(CMAKE_SYSTEM_PROCESSOR MATCHES "aarch64|arm64")
     list(APPEND osmi_hot_loop_args --skip ScalarKernel --max-stores 2)  # 6x16 NEON: 29 of 32 q regs
     list(APPEND osmi_hot_loop_args --packed "column_parts(")  # Winograd input transform vectorised

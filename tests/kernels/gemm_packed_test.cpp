@@ -9,6 +9,7 @@
 // bit-identical results for 1, 2 and 3 threads, with and without caller scratch.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <random>
@@ -188,6 +189,47 @@ static void expect_bit_identical_for_any_thread_count(int m, int n, int kk) {
 TEST(GemmPacked, ResultIsBitIdenticalForAnyThreadCount) {
   expect_bit_identical_for_any_thread_count(61, 1100, 600);
   expect_bit_identical_for_any_thread_count(150, 64, 600);
+}
+
+// A one-row GEMM runs the GEMV kernels (several panels per call, whole K), a wider one the
+// micro-kernels; both compute each element as one FMA chain in increasing k, so the GEMV's row
+// must equal, bit for bit, row 0 of the same product with x repeated in a second row: every
+// epilogue, full and partial last panels, K of 0, 1 and several K blocks, 1 and 3 threads.
+TEST(GemmPacked, OneRowGemvIsBitIdenticalToTheMicroKernels) {
+  k::ThreadPool pool({3, 20});
+  const int ns[] = {16, 48, 80, 300, 1100};
+  const int ks[] = {0, 1, 7, 256, 700};
+  const k::Act acts[] = {k::Act::None, k::Act::ReLU, k::Act::LeakyReLU, k::Act::Sigmoid};
+  for (k::Isa isa : runnable_isas()) {
+    IsaGuard guard(isa);
+    for (int n : ns)
+      for (int kk : ks) {
+        auto x1 = rnd(size_t(kk) + 1, 21 + kk), w = rnd(size_t(n) * kk + 1, 22 + n), b = rnd(n, 23);
+        auto res = rnd(size_t(2) * n, 24);
+        std::vector<float> x2(2 * size_t(kk) + 1);
+        std::copy(x1.begin(), x1.begin() + kk, x2.begin());
+        std::copy(x1.begin(), x1.begin() + kk, x2.begin() + kk);
+        std::copy(res.begin(), res.begin() + n, res.begin() + n);  // row 1's residual = row 0's
+        std::vector<float> packed(k::packed_weight_floats(n, kk) + 1);
+        k::pack_weight_nk(n, kk, w.data(), packed.data());
+        for (int e = 0; e < 8; ++e) {
+          k::GemmEpilogue ep;
+          ep.act = acts[e % 4];
+          ep.slope = 0.1f;
+          ep.bias = e & 1 ? b.data() : nullptr;
+          ep.residual = e >= 4 ? res.data() : nullptr;
+          ep.ldr = n;
+          for (k::ThreadPool* p : {static_cast<k::ThreadPool*>(nullptr), &pool}) {
+            std::vector<float> y1(n, kCanary), y2(2 * size_t(n), kCanary);
+            k::gemm_packed(1, n, kk, x1.data(), kk, packed.data(), y1.data(), n, ep, p);
+            k::gemm_packed(2, n, kk, x2.data(), kk, packed.data(), y2.data(), n, ep, p);
+            ASSERT_EQ(std::memcmp(y1.data(), y2.data(), n * sizeof(float)), 0)
+                << k::isa_name(isa) << " n " << n << " k " << kk << " epilogue " << e << " threads "
+                << (p ? p->threads() : 1);
+          }
+        }
+      }
+  }
 }
 
 // The 2-thread plan moves the least per chunk: few columns and many rows split by rows (each
