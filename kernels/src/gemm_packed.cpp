@@ -9,6 +9,8 @@
 //           micro-kernel (gemm_ukernel.h)            // C partials stay in y between K blocks
 // Without caller scratch the x block lives on the stack (48 KiB), so chunks have <= 48 rows
 // and super-blocks are one K block: same arithmetic, more W re-reads from L3.
+// A chunk of one row (m = 1) skips all of this: gemv_chunk streams its panels through the
+// table's GEMV kernel, several panels per call (same arithmetic again).
 // Why this order (BLIS's, with the roles of the operands swapped): the packed weights put the
 // panels of one K row 16·k floats apart, a power of two for the model's k = 256/2048, so a
 // "W block in L2" scheme would map every panel of a K row to the same L2 set and get ~1/8 of
