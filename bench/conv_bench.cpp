@@ -196,7 +196,7 @@ struct Backbone {
   }
 };
 
-// wino: the convs conv_winograd_pays for (3x3 stride 1, and stride 2 from 128 input channels) on
+// wino: the convs conv_winograd_pays for (3x3 stride 1, and stride 2 from 64 input channels) on
 // conv2d_winograd, the rest on conv2d_packed; all as F(2x2, 3x3), or with f4 in the tile the
 // runtime picks (conv_winograd_tile: F(4x4, 3x3) on the stride-1 maps from 30x40 up), which is
 // how the runtime runs them by default.

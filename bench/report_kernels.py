@@ -137,7 +137,7 @@ def main():
     md += [t, ""]
     md += ["## Convolutions at 480×640 (LeakyReLU fused; `count` = occurrences per DarkNet / fusion branch)", "",
            "`ours` is the direct implicit-GEMM convolution, `winograd` the F(2×2, 3×3) one the runtime uses for "
-           "3×3 stride-1 convs by default (and its stride-2 variant, for the stride-2 convs from 128 input "
+           "3×3 stride-1 convs by default (and its stride-2 variant, for the stride-2 convs from 64 input "
            "channels: `conv_winograd_pays`), `winograd4` the F(4×4, 3×3) one (stride 1), which the runtime "
            "uses instead on feature maps of at least 64 4×4 tiles (30×40 and up: `conv_winograd_tile`); their "
            "GF/s and % peak are effective (the direct convolution's FLOPs over their time: F(2×2, 3×3) "

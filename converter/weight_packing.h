@@ -26,7 +26,7 @@ Status pack_weights(graph::Graph* g);
 kernels::Conv2dShape conv_shape(const graph::Graph& g, const graph::Op& op);
 
 // `osmi-convert --winograd-weights`: gives every Conv2d the optimized runtime runs as Winograd
-// (kernels::conv_winograd_pays: 3x3, stride 1 with >= 16 input channels or stride 2 with >= 128)
+// (kernels::conv_winograd_pays: 3x3, stride 1 with >= 16 input channels or stride 2 with >= 64)
 // a third weight "<weight name>.winograd_u", [Cout,Cin,4,4] in kPackingWinogradF2x3 (stride 2:
 // [Cout,Cin,5,5] in kPackingWinogradF2x3S2; stride 1 where kernels::conv_winograd_tile picks
 // F(4x4, 3x3), feature maps from about 32x32: [Cout,Cin,6,6] in kPackingWinogradF4x3), the transform a Session

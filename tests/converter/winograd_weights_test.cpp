@@ -70,19 +70,19 @@ TEST(WinogradWeights, StoredExactlyWhereTheRuntimeRunsWinograd) {
   EXPECT_EQ(added, want);
   EXPECT_EQ(g.tensors.size(), tensors_before + static_cast<size_t>(want));
   EXPECT_GE(want, 8);     // the tiny DarkNets' and fusions' deeper 3x3 convs
-  EXPECT_GE(stride2, 4);  // the narrow down-sampling convs keep two weights (dn1, dn3 at least)
+  EXPECT_GE(stride2, 2);  // the narrow down-sampling convs keep two weights (dn1 of each DarkNet)
   EXPECT_GE(thin, 1);     // and so do 3x3 convs on fewer than 16 channels (direct is faster)
   if (std::string(config) == "paper") {
     // Per DarkNet, 1 + 2 + 8 + 8 residual 3x3 convs from 240x320 to 30x40, and the fusion's
     // 30x40 conv(s); the 15x20 stage keeps F(2x2, 3x3).
     EXPECT_GE(f4, 2 * 19) << config;
-    EXPECT_GE(wide_stride2, 6) << config;  // dn5, dn7, dn9 of both DarkNets
+    EXPECT_GE(wide_stride2, 8) << config;  // dn3, dn5, dn7, dn9 of both DarkNets
   }
   }
 }
 
 // Stride 1 on 17 input channels (a 6x5 map: F(2x2, 3x3); 32x33: F(4x4, 3x3)), and stride 2 on
-// 130 (>= 128: where it pays), each with cout 26: not a multiple of 12, so the last tile has
+// 130 (>= 64: where it pays), each with cout 26: not a multiple of 12, so the last tile has
 // zero rows.
 TEST(WinogradWeights, DataIsTheKernelsTransformBitForBit) {
   struct Case {

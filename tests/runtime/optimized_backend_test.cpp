@@ -209,10 +209,10 @@ const fb::Tensor& first_op_weight(const Model& m, int slot) {
   return *m.graph().tensors()->Get(op.weights()->Get(slot));
 }
 
-// 3x3 stride-2 convs: with >= 128 input channels the optimized backend runs them as the
+// 3x3 stride-2 convs: with >= 64 input channels the optimized backend runs them as the
 // stride-2 Winograd (conv_winograd_pays), its 25-plane U converted at create, or read in place
 // where the file stores it (WinogradF2x3S2, the same bits), and never reads weight 0 in place;
-// with 64 it keeps the direct convolution.
+// with 32 it keeps the direct convolution.
 GraphBuilder downsample(uint32_t seed, int cin) {
   GraphBuilder g(seed);
   const int x = g.input("x", {cin, 9, 11});
@@ -222,14 +222,14 @@ GraphBuilder downsample(uint32_t seed, int cin) {
 }
 
 TEST(OptimizedBackend, WideStrideTwoConvsRunAsWinogradAndMatchReference) {
-  for (const int cin : {128, 64}) {
+  for (const int cin : {128, 64, 32}) {
     GraphBuilder g = downsample(21, cin);
     g.pack_weights();
     LoadedImage li = load_image(g.finish());
     ASSERT_TRUE(li.status.ok()) << li.status.message();
     const fb::Tensor& w0 = first_op_weight(*li.model, 0);
     const fb::Tensor& bias = first_op_weight(*li.model, 1);
-    const bool wino = cin >= 128;
+    const bool wino = cin >= 64;
     const Outputs ref = run_once(*li.model, g, opts(true, 1));
     for (k::Isa isa : test::supported_isas()) {
       test::IsaGuard guard(isa);

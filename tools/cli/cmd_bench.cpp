@@ -231,7 +231,7 @@ int cmd_bench(const std::vector<std::string>& argv) {
   std::printf("3x3 convs: %s\n", j["conv3x3"] == "direct"
                                     ? "direct (implicit GEMM)"
                                     : "Winograd (F(4x4, 3x3) on stride-1 maps from 30x40, F(2x2, 3x3) below; "
-                                      "stride 2 from 128 input channels)");
+                                      "stride 2 from 64 input channels)");
   std::printf("device %s%s%s\n", device_name(session->device()),
               on_cuda ? (precision == CudaPrecision::kTf32 ? " (tf32)" : " (fp32)") : "",
               device == Device::kAuto ? ("   [" + session->device_note() + "]").c_str() : "");

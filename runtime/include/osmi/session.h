@@ -77,8 +77,8 @@ struct SessionOptions {
   bool concurrent_branches = true;
   // CPU, optimized kernels: run the 3x3 stride-1 convolutions (most of the two DarkNets and the
   // fusions) as Winograd F(2x2, 3x3) (kernels/conv_winograd.h): 2.25x fewer multiplies, rounding
-  // within a small multiple of the direct convolution's; and the 3x3 stride-2 ones with >= 128
-  // input channels (DarkNet's last three downsamplings) by its stride-2 variant, 1.44x fewer.
+  // within a small multiple of the direct convolution's; and the 3x3 stride-2 ones with >= 64
+  // input channels (DarkNet's last four downsamplings) by its stride-2 variant, 1.44x fewer.
   // Their weights are transformed at create into memory shared by the Model's Sessions, 16/9
   // (stride 2: 25/9) of their size (converted_weight_bytes()), while the file's copies stay
   // untouched. Off: the direct implicit-GEMM convolution on the file's weights.

@@ -54,9 +54,12 @@ inline int conv_winograd_patch(int stride, WinoTile tile = WinoTile::k2x2) {
 // epilogue (DarkNet's first conv, 3 -> 32: 0.98x at 1 thread, 0.69x at 2, measured). Stride 2
 // saves 1.44x in FLOPs, not 2.25x, so its short-K overhead weighs more: measured on Zen 3
 // (AVX2), DarkNet's 3x3/2 convs at 480x640, direct / Winograd time, 1 and 2 threads:
-// cin 32 0.90x / 0.88x, 64 1.14x / 1.06x, 128 1.11x / 1.16x, 256 1.32x / 1.16x, 512 1.04x / 1.30x.
+// cin 32 0.90x / 0.88x, 64 1.14x / 1.06x, 128 1.11x / 1.16x, 256 1.32x / 1.16x, 512 1.04x / 1.30x
+// (session 14, medians). After session 16's faster transforms, three interleaved runs put cin 64
+// (dn3) at 1.21-1.24x / 1.10-1.23x by best times, cin 32 (dn1) at 0.97-1.04x / 0.94-1.14x: so
+// stride 2 pays from 64 input channels.
 inline bool conv_winograd_pays(const Conv2dShape& s) {
-  return conv_winograd_applies(s) && s.cin >= (s.stride == 2 ? 128 : 16);
+  return conv_winograd_applies(s) && s.cin >= (s.stride == 2 ? 64 : 16);
 }
 
 // The tile the runtime runs a shape conv_winograd_pays for with: F(4x4, 3x3) at stride 1 when its
