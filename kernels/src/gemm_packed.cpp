@@ -137,6 +137,23 @@ NextSlice next_slice(const GemmJob& j, int ks0, int ksz, int kb, int ct, int c_t
   return s;
 }
 
+// The kernel arguments fixed for one column tile (columns col0 .. col0 + ncols of y): W's panel
+// stride, y's row stride, bias per column and the epilogue; the K block, rows and pointers into
+// x, W and y are the caller's.
+UkArgs column_tile_args(const GemmJob& j, int col0, int ncols) {
+  const GemmEpilogue& ep = *j.ep;
+  UkArgs g{};
+  g.b_panel = static_cast<size_t>(kGemmNr) * j.k;
+  g.ldc = static_cast<size_t>(j.ldy);
+  g.ncols = ncols;
+  g.bias = ep.bias ? ep.bias + col0 : nullptr;
+  g.bias_per_row = false;
+  g.ldr = static_cast<size_t>(ep.ldr);
+  g.act = ep.act;
+  g.slope = ep.slope;
+  return g;
+}
+
 // One row of x (a GEMV, or a chunk's last row): the table's GEMV kernel over groups of full
 // panels, whole K per call, into a stack tile that gemv_finish then writes to y; a last partial
 // panel goes through the one-row micro-kernel as before. Every element is the same FMA chain as
@@ -159,23 +176,15 @@ void gemv_chunk(const GemmJob& j, int row, int col_begin, int col_end) {
     col0 += panels * kGemmNr;
   }
   if (col0 >= col_end) return;
-  UkArgs g{};
+  UkArgs g = column_tile_args(j, col0, col_end - col0);
   g.kc = j.k;
   g.a = a;
   g.a_stride = 1;
   g.b = j.w + col0 / kGemmNr * panel_floats;
-  g.b_panel = panel_floats;
   g.c = y + col0;
-  g.ldc = static_cast<size_t>(j.ldy);
-  g.ncols = col_end - col0;
   g.load_c = false;
   g.epilogue = true;
-  g.bias = ep.bias ? ep.bias + col0 : nullptr;
-  g.bias_per_row = false;
   g.res = res ? res + col0 : nullptr;
-  g.ldr = static_cast<size_t>(ep.ldr);
-  g.act = ep.act;
-  g.slope = ep.slope;
   t.fn[0][1](g);
 }
 
@@ -213,15 +222,7 @@ void gemm_chunk(const GemmJob& j, int chunk, int thread, float* pack) {
       const int col0 = ct * pl.tile_cols, p0 = col0 / kGemmNr;
       const int np = std::min(t.np_max, panels - p0);
       const detail::UkFn* fns = t.fn[np - 1];
-      UkArgs g;
-      g.b_panel = panel_floats;
-      g.ldc = static_cast<size_t>(j.ldy);
-      g.ncols = std::min(np * kGemmNr, j.n - col0);
-      g.bias = ep.bias ? ep.bias + col0 : nullptr;
-      g.bias_per_row = false;
-      g.ldr = static_cast<size_t>(ep.ldr);
-      g.act = ep.act;
-      g.slope = ep.slope;
+      UkArgs g = column_tile_args(j, col0, std::min(np * kGemmNr, j.n - col0));
       for (int kb = 0; kb * kKc < ksz || kb == 0; ++kb) {
         const int kk0 = ks0 + kb * kKc;
         g.kc = std::min(kKc, j.k - kk0);
