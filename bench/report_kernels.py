@@ -20,7 +20,16 @@ def load(path):
         return json.load(f)
 
 
-PEAK = {"avx512": 0.0, "avx2": 0.0}  # best single-core peaks seen by any of the binaries
+def in_registration_order(benchmarks):
+    """With --benchmark_enable_random_interleaving the JSON lists each benchmark when its last
+    repetition ends, in a random order; the report's rows keep the order the binary registered
+    them in (Google Benchmark's family_index / per_family_instance_index). A JSON without those
+    fields keeps its own order (sorted() is stable)."""
+    return sorted(benchmarks, key=lambda b: (b.get("family_index", 0), b.get("per_family_instance_index", 0)))
+
+
+PEAK = {"avx512": 0.0, "avx2": 0.0}
+INTERLEAVED = False  # set from the context run_kernels.sh adds (--benchmark_context)  # best single-core peaks seen by any of the binaries
 
 
 def rates(doc):
@@ -28,7 +37,7 @@ def rates(doc):
     best single-core peak measured by either binary for the ISA the implementation runs (a probe
     that lost its core to another process must not inflate % of peak)."""
     out = collections.OrderedDict()
-    for b in doc["benchmarks"]:
+    for b in in_registration_order(doc["benchmarks"]):
         if b.get("run_type") == "aggregate" or "error_occurred" in b:
             continue
         name = b["name"].split("/real_time")[0]
@@ -92,6 +101,8 @@ def table(r, family, peers, isa="avx512", wino=False):
 def main():
     out_md, out_json, gemm_path, conv_path = sys.argv[1:5]
     gemm, conv = load(gemm_path), load(conv_path)
+    global INTERLEAVED
+    INTERLEAVED = all(d["context"].get("osmi_random_interleaving") == "true" for d in (gemm, conv))
     for isa in PEAK:
         PEAK[isa] = max(float(d["context"].get(f"fma_peak_{isa}_gflops_1core", 0)) for d in (gemm, conv))
     rg, rc = rates(gemm), rates(conv)
@@ -126,9 +137,12 @@ def main():
         + 
         f"Eigen SIMD: {ctx.get('eigen_simd', '?')}",
         "- GF/s = best repetition; 1 thread from thread CPU time, 2 threads from wall time. "
+        + ("Repetitions ran in random interleaved order (`--benchmark_enable_random_interleaving`), so the "
+           "implementations in a row were sampled across the same stretch of time. "
+           if INTERLEAVED else "") +
         "% peak = ours / (threads × single-core peak of the ISA used).",
         "- The machine is shared with other engineers' builds and tests: compare numbers within a row "
-        "(measured back to back), not across runs.",
+        + ("(sampled over the same stretch of time), not across runs." if INTERLEAVED else "(measured back to back), not across runs."),
         "",
         "## GEMM y = x·Wᵀ (m×n×k)",
         "",
