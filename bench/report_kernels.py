@@ -28,8 +28,7 @@ def in_registration_order(benchmarks):
     return sorted(benchmarks, key=lambda b: (b.get("family_index", 0), b.get("per_family_instance_index", 0)))
 
 
-PEAK = {"avx512": 0.0, "avx2": 0.0}
-INTERLEAVED = False  # set from the context run_kernels.sh adds (--benchmark_context)  # best single-core peaks seen by any of the binaries
+PEAK = {"avx512": 0.0, "avx2": 0.0}  # best single-core peaks seen by any of the binaries
 
 
 def rates(doc):
@@ -101,8 +100,8 @@ def table(r, family, peers, isa="avx512", wino=False):
 def main():
     out_md, out_json, gemm_path, conv_path = sys.argv[1:5]
     gemm, conv = load(gemm_path), load(conv_path)
-    global INTERLEAVED
-    INTERLEAVED = all(d["context"].get("osmi_random_interleaving") == "true" for d in (gemm, conv))
+    # run_kernels.sh records its choice in the context (--benchmark_context).
+    interleaved = all(d["context"].get("osmi_random_interleaving") == "true" for d in (gemm, conv))
     for isa in PEAK:
         PEAK[isa] = max(float(d["context"].get(f"fma_peak_{isa}_gflops_1core", 0)) for d in (gemm, conv))
     rg, rc = rates(gemm), rates(conv)
@@ -139,10 +138,10 @@ def main():
         "- GF/s = best repetition; 1 thread from thread CPU time, 2 threads from wall time. "
         + ("Repetitions ran in random interleaved order (`--benchmark_enable_random_interleaving`), so the "
            "implementations in a row were sampled across the same stretch of time. "
-           if INTERLEAVED else "") +
+           if interleaved else "") +
         "% peak = ours / (threads × single-core peak of the ISA used).",
         "- The machine is shared with other engineers' builds and tests: compare numbers within a row "
-        + ("(sampled over the same stretch of time), not across runs." if INTERLEAVED else "(measured back to back), not across runs."),
+        + ("(sampled over the same stretch of time), not across runs." if interleaved else "(measured back to back), not across runs."),
         "",
         "## GEMM y = x·Wᵀ (m×n×k)",
         "",

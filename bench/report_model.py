@@ -55,7 +55,9 @@ def main():
     gflop = 2.0 * macs / 1e9
     for t, rs in sorted(rounds.items()):
         # Each side's best round: a round that shared the host with a busy neighbour reads slow.
-        o = min((o for o, _ in rs), key=lambda o: o["steady_ms"]["p50"])
+        osmi_ms = [o["steady_ms"]["p50"] for o, _ in rs]
+        torch_ms = [min(r["median_ms"] for r in peers) for _, peers in rs]
+        o = rs[osmi_ms.index(min(osmi_ms))][0]
         isa = o["isa"]
         core_peak = peak[isa]
         variants = {}
@@ -64,12 +66,10 @@ def main():
                 variants[r["variant"]] = min(variants.get(r["variant"], float("inf")), r["median_ms"])
         best_variant = min(variants, key=variants.get)
         best_ms = variants[best_variant]
-        ours = o["steady_ms"]["p50"]
-        per_round = [min(r["median_ms"] for r in peers) / oo["steady_ms"]["p50"] for oo, peers in rs]
+        ours = min(osmi_ms)
         rows.append({"threads": t, "isa": isa, "osmi_p50_ms": ours, "osmi_iters": o["iters"],
-                     "rounds": len(rs), "osmi_p50_ms_per_round": [oo["steady_ms"]["p50"] for oo, _ in rs],
-                     "torch_best_ms_per_round": [min(r["median_ms"] for r in peers) for _, peers in rs],
-                     "speedup_per_round": per_round,
+                     "rounds": len(rs), "osmi_p50_ms_per_round": osmi_ms, "torch_best_ms_per_round": torch_ms,
+                     "speedup_per_round": [p / q for p, q in zip(torch_ms, osmi_ms)],
                      "torch_best_ms": best_ms, "torch_best_variant": best_variant,
                      "torch_variants_ms": variants,
                      "speedup_vs_torch": best_ms / ours,

@@ -25,8 +25,7 @@ export OMP_WAIT_POLICY=PASSIVE
 # benchmark's back to back, so the implementations in a report row are sampled across the same
 # stretch of a shared host's drifting load (the report takes each one's best repetition).
 # OSMI_BENCH_INTERLEAVE=0 restores Google Benchmark's default order.
-interleave="${OSMI_BENCH_INTERLEAVE:-1}"
-[ "$interleave" = 1 ] && ileave=true || ileave=false
+[ "${OSMI_BENCH_INTERLEAVE:-1}" = 1 ] && ileave=true || ileave=false
 common=(--benchmark_min_time="$min_time" --benchmark_repetitions="$reps" --benchmark_format=console
         --benchmark_enable_random_interleaving="$ileave" --benchmark_context=osmi_random_interleaving="$ileave")
 "$build/bench/gemm_bench" "${common[@]}" --benchmark_out="$tmp/gemm.json" --benchmark_out_format=json \
