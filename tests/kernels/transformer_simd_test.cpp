@@ -101,7 +101,12 @@ TEST_P(TransformerSimd, EncoderLayerMatchesReference) {
     const Ffn f(e, ff, 20);
     const Ln n1(e, 30), n2(e, 40);
     const auto x = randv(size_t(l) * e, 1, 1.0f), pos = randv(size_t(l) * e, 2, 1.0f);
+    // Without a positional embedding on the small shape only: the null-pos path is one branch
+    // (q = k = x), and OTVP's shape, run through the scalar reference, is most of the 36 s
+    // this test took under qemu.
+    const bool big = l == 300;
     for (const float* p : {pos.data(), static_cast<const float*>(nullptr)}) {
+      if (big && !p) continue;
       std::vector<float> want(x.size()), rs(k::encoder_layer_scratch_floats(l, e, heads, ff));
       k::encoder_layer_ref(l, e, heads, ff, 1e-5f, {sa.ref(), f.ref(), n1.w(), n2.w()}, x.data(),
                            p, want.data(), rs.data());

@@ -1,13 +1,24 @@
 // vmath.h exp/log: max error in ulp over dense sweeps of the domains the kernels use (softmax
-// inputs <= 0, log-sum-exp terms and sums), against long-double libm, on every ISA this CPU runs.
-// The bounds here are the ones vmath.h documents.
+// inputs <= 0, log-sum-exp terms and sums), on every ISA this CPU runs. The bounds here are the
+// ones vmath.h documents.
+//
+// References: float results against double libm, double results against long-double libm.
+// glibc's double exp/log err by < 1 ulp of double, 2^-29 of a float ulp, so a double reference
+// measures a float kernel's error to about 1e-9 ulp: as exact as long double for this purpose,
+// and on aarch64, whose long double is IEEE quad in software (slow under qemu: 35 s a test), far
+// cheaper. Where long double is that software quad, the double sweeps take a quarter of the
+// points (250,001 and 25,001 instead of 1,000,003 and 100,003, still thousands per binade); x86's
+// 80-bit long double runs them in full. On armhf long double is double, so there the double
+// kernels are measured to within the libm reference's own ~0.5 ulp (the bounds leave room).
 #include <gtest/gtest.h>
 
 #include "isa_param.h"
 
+#include <cfloat>
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <type_traits>
 #include <vector>
 
 #include "osmi/kernels/dispatch.h"
@@ -18,17 +29,30 @@ namespace k = osmi::kernels;
 namespace {
 
 
+// The reference type for results of type T: see the header comment.
+template <typename T>
+using Ref = std::conditional_t<std::is_same_v<T, float>, double, long double>;
+
+// Points for a sweep of n: a quarter (odd, so the array tail path still runs) where the double
+// reference is software quad.
+constexpr bool kSoftQuad = LDBL_MANT_DIG > 64;
+template <typename T>
+int points(int n) {
+  return std::is_same_v<T, double> && kSoftQuad ? n / 4 | 1 : n;
+}
+
 // Error of y against the exact value r, in units of the spacing of T at r.
 template <typename T>
-double ulp_error(T y, long double r) {
+double ulp_error(T y, Ref<T> r) {
   const T rt = static_cast<T>(r);
   const T next = std::nextafter(std::fabs(rt), std::numeric_limits<T>::infinity());
-  const long double ulp = static_cast<long double>(next) - std::fabs(rt);
-  return static_cast<double>(std::fabs(static_cast<long double>(y) - r) / ulp);
+  const Ref<T> ulp = static_cast<Ref<T>>(next) - std::fabs(rt);
+  return static_cast<double>(std::fabs(static_cast<Ref<T>>(y) - r) / ulp);
 }
 
 template <typename T>
 std::vector<T> sweep(T lo, T hi, int n) {
+  n = points<T>(n);
   std::vector<T> x(n);
   for (int i = 0; i < n; ++i) x[i] = lo + (hi - lo) * static_cast<T>(i) / static_cast<T>(n - 1);
   return x;
@@ -36,10 +60,11 @@ std::vector<T> sweep(T lo, T hi, int n) {
 
 template <typename T>
 std::vector<T> geometric(T lo, T hi, int n) {
+  n = points<T>(n);
   std::vector<T> x(n);
   for (int i = 0; i < n; ++i)
-    x[i] = static_cast<T>(std::exp(std::log(static_cast<long double>(lo)) +
-                                   (std::log(static_cast<long double>(hi) / lo)) * i / (n - 1)));
+    x[i] = static_cast<T>(std::exp(std::log(static_cast<Ref<T>>(lo)) +
+                                   std::log(static_cast<Ref<T>>(hi) / lo) * i / (n - 1)));
   return x;
 }
 
@@ -49,8 +74,8 @@ double max_ulp(const std::vector<T>& x, F fn, bool is_exp) {
   fn(x.size(), x.data(), y.data());
   double worst = 0;
   for (size_t i = 0; i < x.size(); ++i) {
-    const long double r = is_exp ? std::exp(static_cast<long double>(x[i]))
-                                 : std::log(static_cast<long double>(x[i]));
+    const Ref<T> xi = x[i];
+    const Ref<T> r = is_exp ? std::exp(xi) : std::log(xi);
     worst = std::max(worst, ulp_error<T>(y[i], r));
   }
   // Printed so the measured numbers behind vmath.h's documented bounds stay visible.
