@@ -58,6 +58,9 @@ struct GemmJob {
   int ks;                   // K super-block (multiple of kKc) packed at once
 };
 
+// Floats in one packed W panel (kGemmNr columns over all of K): the stride from panel to panel.
+size_t panel_floats(const GemmJob& j) { return static_cast<size_t>(kGemmNr) * j.k; }
+
 // K super-block for a chunk of up to `rows` rows: as many K blocks as keep the packed x block
 // within ~1 MiB (half the L2 next to the W slices and C tiles), at least one, at most all of K.
 int super_block_k(int rows, int k, int budget_floats) {
@@ -130,9 +133,9 @@ NextSlice next_slice(const GemmJob& j, int ks0, int ksz, int kb, int ct, int c_t
     return s;
   }
   const int np = std::min(tile_cols / kGemmNr, panels - p);
-  const size_t panel_floats = static_cast<size_t>(kGemmNr) * j.k;
+  const size_t panel_stride = panel_floats(j);
   s.lines_per_panel = std::min(kKc, j.k - kk);
-  for (int q = 0; q < np; ++q) s.panel[q] = j.w + (p + q) * panel_floats + static_cast<size_t>(kk) * kGemmNr;
+  for (int q = 0; q < np; ++q) s.panel[q] = j.w + (p + q) * panel_stride + static_cast<size_t>(kk) * kGemmNr;
   s.lines = np * s.lines_per_panel;
   return s;
 }
@@ -143,7 +146,7 @@ NextSlice next_slice(const GemmJob& j, int ks0, int ksz, int kb, int ct, int c_t
 UkArgs column_tile_args(const GemmJob& j, int col0, int ncols) {
   const GemmEpilogue& ep = *j.ep;
   UkArgs g{};
-  g.b_panel = static_cast<size_t>(kGemmNr) * j.k;
+  g.b_panel = panel_floats(j);
   g.ldc = static_cast<size_t>(j.ldy);
   g.ncols = ncols;
   g.bias = ep.bias ? ep.bias + col0 : nullptr;
@@ -161,7 +164,7 @@ UkArgs column_tile_args(const GemmJob& j, int col0, int ncols) {
 void gemv_chunk(const GemmJob& j, int row, int col_begin, int col_end) {
   const UkTable& t = *j.t;
   const GemmEpilogue& ep = *j.ep;
-  const size_t panel_floats = static_cast<size_t>(kGemmNr) * j.k;
+  const size_t panel_stride = panel_floats(j);
   const float* a = j.x + static_cast<size_t>(row) * j.ldx;
   float* y = j.y + static_cast<size_t>(row) * j.ldy;
   const float* res = ep.residual ? ep.residual + static_cast<size_t>(row) * ep.ldr : nullptr;
@@ -170,7 +173,7 @@ void gemv_chunk(const GemmJob& j, int row, int col_begin, int col_end) {
   alignas(64) float acc[detail::kGemvMaxPanels * kGemmNr];
   while (col0 < full_end) {
     const int panels = std::min(t.gemv_panels, (full_end - col0) / kGemmNr);
-    t.gemv(j.k, a, j.w + col0 / kGemmNr * panel_floats, panel_floats, panels, acc);
+    t.gemv(j.k, a, j.w + col0 / kGemmNr * panel_stride, panel_stride, panels, acc);
     detail::gemv_finish(acc, panels * kGemmNr, ep.bias ? ep.bias + col0 : nullptr,
                         res ? res + col0 : nullptr, ep.act, ep.slope, y + col0);
     col0 += panels * kGemmNr;
@@ -180,7 +183,7 @@ void gemv_chunk(const GemmJob& j, int row, int col_begin, int col_end) {
   g.kc = j.k;
   g.a = a;
   g.a_stride = 1;
-  g.b = j.w + col0 / kGemmNr * panel_floats;
+  g.b = j.w + col0 / kGemmNr * panel_stride;
   g.c = y + col0;
   g.load_c = false;
   g.epilogue = true;
@@ -198,7 +201,7 @@ void gemm_chunk(const GemmJob& j, int chunk, int thread, float* pack) {
   const int c_tile_begin = static_cast<int>(int64_t(pl.col_tiles) * cb / pl.col_blocks);
   const int c_tile_end = static_cast<int>(int64_t(pl.col_tiles) * (cb + 1) / pl.col_blocks);
   const int panels = (j.n + kGemmNr - 1) / kGemmNr;
-  const size_t panel_floats = static_cast<size_t>(kGemmNr) * j.k;
+  const size_t panel_stride = panel_floats(j);
   const GemmEpilogue& ep = *j.ep;
   if (j.scratch) pack = j.scratch + j.scratch_per_thread * thread;
   const int rows = r_end - r_begin;
@@ -226,7 +229,7 @@ void gemm_chunk(const GemmJob& j, int chunk, int thread, float* pack) {
       for (int kb = 0; kb * kKc < ksz || kb == 0; ++kb) {
         const int kk0 = ks0 + kb * kKc;
         g.kc = std::min(kKc, j.k - kk0);
-        g.b = j.w + p0 * panel_floats + static_cast<size_t>(kk0) * kGemmNr;
+        g.b = j.w + p0 * panel_stride + static_cast<size_t>(kk0) * kGemmNr;
         g.load_c = kk0 != 0;
         g.epilogue = kk0 + kKc >= j.k;
         const NextSlice next = next_slice(j, ks0, ksz, kb, ct, c_tile_end, pl.tile_cols, panels);
