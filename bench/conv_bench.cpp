@@ -62,6 +62,21 @@ const ConvCase kConvs[] = {
     {"fusion_1x1_1792-1024", {1792, 15, 20, 1024, 1, 1}, 1},
 };
 
+// Cache probes: four of the high-resolution layers above on a map 16x smaller, whose input and
+// output (0.2-2.5 MB) stay in the caches, run by the direct kernel at the host's best ISA. Their
+// rate against the full-size layer's, at 1 and at 2 threads, is what memory traffic costs that
+// layer (the report's "Cache probes" table); same channels and weights, so the same work per pixel.
+struct ProbeCase {
+  const char* layer;  // a kConvs name
+  int h, w;
+};
+const ProbeCase kProbes[] = {
+    {"dn0_3x3_3-32", 120, 160},
+    {"dn1_3x3s2_32-64", 120, 160},
+    {"dn2_1x1_64-32", 60, 80},
+    {"dn4_1x1_128-64", 30, 40},
+};
+
 double conv_flops(const k::Conv2dShape& s) {
   return 2.0 * s.cout * s.out_h() * s.out_w() * s.cin * s.k * s.k;
 }
@@ -335,6 +350,22 @@ int main(int argc, char** argv) {
 #if OSMI_BENCH_HAVE_OPENCV
       reg("opencv", [=](benchmark::State& st) { bm_opencv(st, c, t); });
 #endif
+    }
+  const k::Isa best_isa = has512 ? k::Isa::Avx512 : has2 ? k::Isa::Avx2 : k::Isa::Scalar;
+  const std::string best_name = has512 ? "avx512" : has2 ? "avx2" : "scalar";
+  for (const ProbeCase& p : kProbes)
+    for (const ConvCase& c : kConvs) {
+      if (std::string(c.name) != p.layer) continue;
+      ConvCase small = c;
+      small.s.h = p.h;
+      small.s.w = p.w;
+      small.count = 0;
+      for (int t : {1, 2})
+        benchmark::RegisterBenchmark(("probe/ours_" + best_name + "/" + p.layer + "@" + std::to_string(p.h) + "x" +
+                                      std::to_string(p.w) + "/threads:" + std::to_string(t)).c_str(),
+                                     [=](benchmark::State& st) { bm_ours(st, small, t, best_isa); })
+            ->Unit(benchmark::kMillisecond)
+            ->UseRealTime();
     }
   // The backbone runs the best ISA of the host; its rows are named after it, so an AVX2-only
   // host's report finds them where its other "ours" rows are.

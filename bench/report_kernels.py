@@ -97,6 +97,26 @@ def table(r, family, peers, isa="avx512", wino=False):
     return "\n".join(lines), rows
 
 
+def probe_table(r, isa):
+    """conv_bench's cache probes (probe/ours_ISA/LAYER@HxW/threads:N): a high-resolution layer on a
+    16x smaller map that stays in the caches, against the full-size layer (conv/ours_ISA/LAYER) in
+    the same run. Same channels and weights, so the rate ratio is what the full map's memory
+    traffic costs the layer; its change from 1 to 2 threads is how much of the 2-thread scaling it
+    takes."""
+    lines = ["| layer | probe map | thr | full-size GF/s | probe GF/s | probe/full |", "|---|---|---|---|---|---|"]
+    rows = collections.OrderedDict()
+    for name, (g, _, _) in r.items():
+        fam, impl, shape, t = split(name)
+        if fam != "probe" or impl != f"ours_{isa}" or "@" not in shape:
+            continue
+        layer, hw = shape.split("@", 1)
+        full = r.get(f"conv/{impl}/{layer}/threads:{t}")
+        rows[(layer, hw, t)] = (full[0] if full else None, g)
+        lines.append(f"| {layer} | {hw} | {t} | " + (f"{full[0]:.1f}" if full else "—") + f" | {g:.1f} | "
+                     + (f"{g / full[0]:.2f}×" if full else "—") + " |")
+    return ("\n".join(lines) if rows else ""), rows
+
+
 def main():
     out_md, out_json, gemm_path, conv_path = sys.argv[1:5]
     gemm, conv = load(gemm_path), load(conv_path)
@@ -157,6 +177,14 @@ def main():
            "multiplies 4/9 as often, 25/36 at stride 2, F(4×4, 3×3) 1/4, so they can pass 100%).", ""]
     t, crows = table(rc, "conv", ["opencv"], isa, wino=True)
     md += [t, ""]
+    t, prows = probe_table(rc, isa)
+    if t:
+        md += ["## Cache probes: the high-resolution layers on a map that stays in cache", "",
+               "The direct kernel on four of the layers above at a 16× smaller map (0.2–2.5 MB in and out "
+               "instead of 5–39 MB), against the full-size row of the same run: same channels, so the same "
+               "work per pixel. `probe/full` above 1 is the share of the full layer's rate lost to memory "
+               "traffic; where it grows from 1 to 2 threads, memory takes part of the second core's gain.", ""]
+        md += [t, ""]
     md += ["## Darknet-53 backbone (52 convs, 480×640), ours vs OpenCV DNN readNetFromDarknet", "",
            "`winograd`: every Winograd conv as F(2×2, 3×3); `winograd4`: as the runtime runs them by "
            "default, F(4×4, 3×3) on the stride-1 maps from 30×40 up.", ""]
@@ -168,7 +196,8 @@ def main():
         json.dump({"commit": commit, "context": ctx,
                    "gemm": {f"{k[0]}/t{k[1]}": v for k, v in grows.items()},
                    "conv": {f"{k[0]}/t{k[1]}": v for k, v in crows.items()},
-                   "backbone": {f"{k[0]}/t{k[1]}": v for k, v in brows.items()}}, f, indent=1)
+                   "backbone": {f"{k[0]}/t{k[1]}": v for k, v in brows.items()},
+                   "probe": {f"{k[0]}@{k[1]}/t{k[2]}": v for k, v in prows.items()}}, f, indent=1)
 
 
 if __name__ == "__main__":

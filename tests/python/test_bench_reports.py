@@ -27,13 +27,13 @@ def context(interleaved):
 
 
 class ReportKernelsTest(unittest.TestCase):
-    def run_report(self, benchmarks, interleaved=True):
+    def run_report(self, benchmarks, interleaved=True, conv=()):
         with tempfile.TemporaryDirectory() as d:
             g, c = os.path.join(d, "g.json"), os.path.join(d, "c.json")
             with open(g, "w") as f:
                 json.dump({"context": context(interleaved), "benchmarks": benchmarks}, f)
             with open(c, "w") as f:
-                json.dump({"context": context(interleaved), "benchmarks": []}, f)
+                json.dump({"context": context(interleaved), "benchmarks": list(conv)}, f)
             md, js = os.path.join(d, "r.md"), os.path.join(d, "r.json")
             subprocess.run([sys.executable, os.path.join(BENCH, "report_kernels.py"), md, js, g, c],
                            check=True, cwd=ROOT, capture_output=True)
@@ -55,6 +55,24 @@ class ReportKernelsTest(unittest.TestCase):
         self.assertIn("| 1.50× |", rows[1])
         self.assertEqual(list(js["gemm"]), ["20x8x8/t1", "10x8x8/t1"])
         self.assertIn("random interleaved order", md)
+
+    def test_cache_probes_pair_with_their_full_size_layer(self):
+        conv = [gbench("conv/ours_avx2/dn0_3x3_3-32/threads:1/real_time", 0, 0, 40.0),
+                dict(gbench("conv/ours_avx2/dn0_3x3_3-32/threads:2/real_time", 0, 1, 60.0), threads=2),
+                gbench("probe/ours_avx2/dn0_3x3_3-32@120x160/threads:1/real_time", 1, 0, 50.0),
+                dict(gbench("probe/ours_avx2/dn0_3x3_3-32@120x160/threads:2/real_time", 1, 1, 90.0), threads=2),
+                gbench("probe/ours_avx2/dnX_1x1@30x40/threads:1/real_time", 2, 0, 10.0)]
+        md, js = self.run_report([], conv=conv)
+        probes = md.split("## Cache probes", 1)[1].split("\n## ", 1)[0]
+        rows = [l for l in probes.splitlines() if l.startswith("| dn")]
+        self.assertEqual(len(rows), 3)
+        self.assertEqual(rows[0], "| dn0_3x3_3-32 | 120x160 | 1 | 40.0 | 50.0 | 1.25× |")
+        self.assertEqual(rows[1], "| dn0_3x3_3-32 | 120x160 | 2 | 60.0 | 90.0 | 1.50× |")
+        self.assertEqual(rows[2], "| dnX_1x1 | 30x40 | 1 | — | 10.0 | — |")  # no full-size row
+        self.assertEqual(js["probe"]["dn0_3x3_3-32@120x160/t2"], [60.0, 90.0])
+        # Without probes, no section.
+        md, _ = self.run_report([], conv=conv[:2])
+        self.assertNotIn("Cache probes", md)
 
     def test_one_thread_rate_counts_thread_cpu_time(self):
         # Half of the wall time was lost to another process: the 1-thread rate doubles.
