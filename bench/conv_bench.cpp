@@ -351,25 +351,29 @@ int main(int argc, char** argv) {
       reg("opencv", [=](benchmark::State& st) { bm_opencv(st, c, t); });
 #endif
     }
-  const k::Isa best_isa = has512 ? k::Isa::Avx512 : has2 ? k::Isa::Avx2 : k::Isa::Scalar;
-  const std::string best_name = has512 ? "avx512" : has2 ? "avx2" : "scalar";
-  for (const ProbeCase& p : kProbes)
-    for (const ConvCase& c : kConvs) {
-      if (std::string(c.name) != p.layer) continue;
-      ConvCase small = c;
-      small.s.h = p.h;
-      small.s.w = p.w;
-      small.count = 0;
-      for (int t : {1, 2})
-        benchmark::RegisterBenchmark(("probe/ours_" + best_name + "/" + p.layer + "@" + std::to_string(p.h) + "x" +
-                                      std::to_string(p.w) + "/threads:" + std::to_string(t)).c_str(),
-                                     [=](benchmark::State& st) { bm_ours(st, small, t, best_isa); })
-            ->Unit(benchmark::kMillisecond)
-            ->UseRealTime();
-    }
-  // The backbone runs the best ISA of the host; its rows are named after it, so an AVX2-only
-  // host's report finds them where its other "ours" rows are.
+  // The backbone and the cache probes run the best ISA of the host; their rows are named after
+  // it, so an AVX2-only host's report finds them where its other "ours" rows are.
   const std::string best = has512 ? "avx512" : has2 ? "avx2" : "scalar";
+  const k::Isa best_isa = has512 ? k::Isa::Avx512 : has2 ? k::Isa::Avx2 : k::Isa::Scalar;
+  for (const ProbeCase& p : kProbes) {
+    const ConvCase* full = nullptr;
+    for (const ConvCase& c : kConvs)
+      if (std::string(c.name) == p.layer) full = &c;
+    if (!full) {
+      std::fprintf(stderr, "conv_bench: probe layer %s is not a conv shape\n", p.layer);
+      return 1;
+    }
+    ConvCase small = *full;
+    small.s.h = p.h;
+    small.s.w = p.w;
+    small.count = 0;
+    for (int t : {1, 2})
+      benchmark::RegisterBenchmark(("probe/ours_" + best + "/" + p.layer + "@" + std::to_string(p.h) + "x" +
+                                    std::to_string(p.w) + "/threads:" + std::to_string(t)).c_str(),
+                                   [=](benchmark::State& st) { bm_ours(st, small, t, best_isa); })
+          ->Unit(benchmark::kMillisecond)
+          ->UseRealTime();
+  }
   for (int t : {1, 2}) {
     const std::string suffix = "darknet53_480x640/threads:" + std::to_string(t);
     benchmark::RegisterBenchmark(("backbone/ours_" + best + "/" + suffix).c_str(),

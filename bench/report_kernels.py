@@ -181,9 +181,10 @@ def main():
     if t:
         md += ["## Cache probes: the high-resolution layers on a map that stays in cache", "",
                "The direct kernel on four of the layers above at a 16× smaller map (0.2–2.5 MB in and out "
-               "instead of 5–39 MB), against the full-size row of the same run: same channels, so the same "
-               "work per pixel. `probe/full` above 1 is the share of the full layer's rate lost to memory "
-               "traffic; where it grows from 1 to 2 threads, memory takes part of the second core's gain.", ""]
+               "instead of 3.7–39 MB), against the full-size row of the same run: same channels, so the same "
+               "work per pixel. `probe/full` above 1 is what memory traffic costs the full-size layer (it "
+               "runs at 1/ratio of the in-cache rate); where it grows from 1 to 2 threads, memory takes part "
+               "of the second core's gain.", ""]
         md += [t, ""]
     md += ["## Darknet-53 backbone (52 convs, 480×640), ours vs OpenCV DNN readNetFromDarknet", "",
            "`winograd`: every Winograd conv as F(2×2, 3×3); `winograd4`: as the runtime runs them by "
