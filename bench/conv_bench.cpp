@@ -328,14 +328,14 @@ int main(int argc, char** argv) {
   if (!has512) g_peak_avx512 = g_peak_avx2;
   benchmark::AddCustomContext("fma_peak_avx512_gflops_1core", std::to_string(g_peak_avx512));
   benchmark::AddCustomContext("fma_peak_avx2_gflops_1core", std::to_string(g_peak_avx2));
+  // Every row: milliseconds, timed by the wall clock (the 2-thread rows need it).
+  auto register_ms = [](const std::string& name, auto fn) {
+    benchmark::RegisterBenchmark(name.c_str(), fn)->Unit(benchmark::kMillisecond)->UseRealTime();
+  };
   for (const ConvCase& c : kConvs)
     for (int t : {1, 2}) {
       const std::string suffix = std::string(c.name) + "/threads:" + std::to_string(t);
-      auto reg = [&](const std::string& impl, auto fn) {
-        benchmark::RegisterBenchmark(("conv/" + impl + "/" + suffix).c_str(), fn)
-            ->Unit(benchmark::kMillisecond)
-            ->UseRealTime();
-      };
+      auto reg = [&](const std::string& impl, auto fn) { register_ms("conv/" + impl + "/" + suffix, fn); };
       if (has512) reg("ours_avx512", [=](benchmark::State& st) { bm_ours(st, c, t, k::Isa::Avx512); });
       if (has2) reg("ours_avx2", [=](benchmark::State& st) { bm_ours(st, c, t, k::Isa::Avx2); });
       if (k::conv_winograd_applies(c.s)) {
@@ -368,31 +368,19 @@ int main(int argc, char** argv) {
     small.s.w = p.w;
     small.count = 0;
     for (int t : {1, 2})
-      benchmark::RegisterBenchmark(("probe/ours_" + best + "/" + p.layer + "@" + std::to_string(p.h) + "x" +
-                                    std::to_string(p.w) + "/threads:" + std::to_string(t)).c_str(),
-                                   [=](benchmark::State& st) { bm_ours(st, small, t, best_isa); })
-          ->Unit(benchmark::kMillisecond)
-          ->UseRealTime();
+      register_ms("probe/ours_" + best + "/" + p.layer + "@" + std::to_string(p.h) + "x" + std::to_string(p.w) +
+                      "/threads:" + std::to_string(t),
+                  [=](benchmark::State& st) { bm_ours(st, small, t, best_isa); });
   }
   for (int t : {1, 2}) {
     const std::string suffix = "darknet53_480x640/threads:" + std::to_string(t);
-    benchmark::RegisterBenchmark(("backbone/ours_" + best + "/" + suffix).c_str(),
-                                 [=](benchmark::State& st) { bm_backbone_ours(st, t); })
-        ->Unit(benchmark::kMillisecond)
-        ->UseRealTime();
-    benchmark::RegisterBenchmark(("backbone/ours_winograd_" + best + "/" + suffix).c_str(),
-                                 [=](benchmark::State& st) { bm_backbone_ours(st, t, true); })
-        ->Unit(benchmark::kMillisecond)
-        ->UseRealTime();
-    benchmark::RegisterBenchmark(("backbone/ours_winograd4_" + best + "/" + suffix).c_str(),
-                                 [=](benchmark::State& st) { bm_backbone_ours(st, t, true, true); })
-        ->Unit(benchmark::kMillisecond)
-        ->UseRealTime();
+    register_ms("backbone/ours_" + best + "/" + suffix, [=](benchmark::State& st) { bm_backbone_ours(st, t); });
+    register_ms("backbone/ours_winograd_" + best + "/" + suffix,
+                [=](benchmark::State& st) { bm_backbone_ours(st, t, true); });
+    register_ms("backbone/ours_winograd4_" + best + "/" + suffix,
+                [=](benchmark::State& st) { bm_backbone_ours(st, t, true, true); });
 #if OSMI_BENCH_HAVE_OPENCV
-    benchmark::RegisterBenchmark(("backbone/opencv/" + suffix).c_str(),
-                                 [=](benchmark::State& st) { bm_backbone_opencv(st, t); })
-        ->Unit(benchmark::kMillisecond)
-        ->UseRealTime();
+    register_ms("backbone/opencv/" + suffix, [=](benchmark::State& st) { bm_backbone_opencv(st, t); });
 #endif
   }
   benchmark::RunSpecifiedBenchmarks();

@@ -111,9 +111,10 @@ def probe_table(r, isa):
             continue
         layer, hw = shape.split("@", 1)
         full = r.get(f"conv/{impl}/{layer}/threads:{t}")
-        rows[(layer, hw, t)] = (full[0] if full else None, g)
-        lines.append(f"| {layer} | {hw} | {t} | " + (f"{full[0]:.1f}" if full else "—") + f" | {g:.1f} | "
-                     + (f"{g / full[0]:.2f}×" if full else "—") + " |")
+        fg = full[0] if full else None
+        rows[(layer, hw, t)] = (fg, g)
+        lines.append(f"| {layer} | {hw} | {t} | " + (f"{fg:.1f}" if fg is not None else "—") + f" | {g:.1f} | "
+                     + (f"{g / fg:.2f}×" if fg is not None else "—") + " |")
     return ("\n".join(lines) if rows else ""), rows
 
 
