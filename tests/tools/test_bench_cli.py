@@ -3,6 +3,7 @@
 forced with OSMI_ISA), --reference-kernels reports the reference path, both report the session's
 extra memory, the thread count / pinning options reach the report, and whether the DarkNets run
 side by side (default plan, 2 threads) or not (one thread, or osmi-convert --sequential-plan).
+--json also carries every run's total and per-stage times.
 usage: test_bench_cli.py OSMI OSMI_CONVERT CHECKPOINT"""
 import json
 import os
@@ -24,6 +25,15 @@ with tempfile.TemporaryDirectory() as d:
 
     j = bench()
     assert j["isa"] == "scalar" and j["kernels"] == "optimized", j
+    # Every run's time per stage, for the stages the p50s name; one thread runs the stages one
+    # after another inside the run, so in each run they sum to at most its total.
+    stages = j["stage_samples_ms"]
+    assert sorted(stages) == sorted(j["stage_p50_ms"]) and len(stages) >= 5, j
+    for name, v in stages.items():
+        assert len(v) == j["iters"] and all(t > 0 for t in v), (name, v)
+        assert sorted(v)[len(v) // 2] == j["stage_p50_ms"][name], (name, v)  # 5 runs: the middle one
+    for i, total in enumerate(j["samples_ms"]):
+        assert sum(v[i] for v in stages.values()) <= total, (i, total, stages)
     # By default the 3x3 stride-1 convs run as Winograd: their weights are transformed at create.
     assert j["conv3x3"] == "winograd" and j["session_converted_weight_bytes"] > 0, j
     # With --direct-conv a pre-packed file on the optimized kernels converts nothing at create.

@@ -222,6 +222,15 @@ int cmd_bench(const std::vector<std::string>& argv) {
   };
   if (args.has("--json")) {
     j["samples_ms"] = samples;
+    // Each stage's time in every run, in run order: which stage a slow run lost its time in.
+    nlohmann::json stage_samples = nlohmann::json::object();
+    for (int s = 0; s < kNumStages; ++s) {
+      if (!stage_p50.contains(stage_name(s))) continue;  // a stage this model does not run
+      std::vector<double> v(samples.size());
+      for (size_t i = 0; i < v.size(); ++i) v[i] = stage[i][s];
+      stage_samples[stage_name(s)] = v;
+    }
+    j["stage_samples_ms"] = stage_samples;
     std::printf("%s\n", j.dump().c_str());
     return 0;
   }
