@@ -6,6 +6,8 @@
 // them names the resource. A floor timed in another stretch of time (noise_floor after osmi
 // bench) cannot tell, on a host whose noise comes and goes in bursts.
 //   tail_probe MODEL.osmi [--iters N (3000)] [--warmup N (20)] [--threads T (1)]
+// The floors always run on one thread: at T > 1 they still mark the host's slow moments, but
+// no longer measure the same kind of load.
 // Prints one JSON object: per series the run-time statistics, `slow` (runs over 1.3x the
 // series' p50) and `slow_beside_model` (of the model's slow runs, how many have this floor's
 // run right after them slow too), and every run's time (samples_ms).
@@ -102,17 +104,17 @@ int main(int argc, char** argv) {
   if (!(st = osmi::Session::create(*model, so, &session)).ok()) return fail(st.message());
   fill_inputs(*model, *session);
   osmi::RunStats rs;
-  const auto infer = [&] {
+  const auto infer = [&] {  // the run's time in ms, or -1 with st holding the failure
     const auto t0 = FloorClock::now();
-    const osmi::Status r = session->run(&rs);
+    st = session->run(&rs);
     const double t = ms_since(t0);
-    return r.ok() ? t : -1.0;
+    return st.ok() ? t : -1.0;
   };
   for (long w = 0; w < warmup; ++w)
-    if (infer() < 0) return fail("run failed in warm-up");
+    if (infer() < 0) return fail("run failed: " + st.message());
   std::vector<double> probe(30);
   for (double& t : probe)
-    if ((t = infer()) < 0) return fail("run failed");
+    if ((t = infer()) < 0) return fail("run failed: " + st.message());
   const double target = osmi::stats::percentile(probe, 0.5);
 
   double sink = 0;
@@ -128,7 +130,7 @@ int main(int argc, char** argv) {
   for (auto& v : ms) v.resize(size_t(iters));
   for (long i = 0; i < iters; ++i) {
     const size_t k = size_t(i);
-    if ((ms[0][k] = infer()) < 0) return fail("run failed");
+    if ((ms[0][k] = infer()) < 0) return fail("run failed: " + st.message());
     ms[1][k] = osmi::bench::time_work_ms(reg, reps[1], &sink);
     ms[2][k] = osmi::bench::time_work_ms(stream, reps[2], &sink);
     ms[3][k] = osmi::bench::time_work_ms(gemm, reps[3], &sink);
