@@ -1,8 +1,8 @@
 // The machine's own latency noise floor (issue 5): the same fixed amount of pure arithmetic
 // (floor_work.h's RegisterWork), no memory traffic beyond registers, no allocation, no system
-// calls, timed many times. Whatever
-// spread p99/p50 shows here is the host's (shared vCPUs, frequency changes, interrupts, steal),
-// not osmi's, so stability.sh reports it next to `osmi bench` for the same duration per run.
+// calls, timed many times. Whatever spread p99/p50 shows here is the host's (shared vCPUs,
+// frequency changes, interrupts, steal), not osmi's. This binary needs no model; beside a model,
+// bench/tail_probe (run by stability.sh) times this work and two other floors between inferences.
 //   noise_floor [--ms M (2.6)] [--iters N (3000)]     prints one JSON object
 #include <algorithm>
 #include <chrono>

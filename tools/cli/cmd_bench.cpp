@@ -15,6 +15,7 @@
 #include <random>
 #include <stdexcept>
 #include <thread>
+#include <utility>
 
 #include "cli/args.h"
 #include "cli/commands.h"
@@ -166,12 +167,17 @@ int cmd_bench(const std::vector<std::string>& argv) {
   for (double v : samples) within += !has_budget || v <= budget;
   const double p50 = percentile(sorted, 0.50);
 
-  nlohmann::json stage_p50 = nlohmann::json::object();
+  // Per stage, its time in every run (run order) and its p50; a stage this model does not run
+  // (all zero) is left out of both.
+  nlohmann::json stage_p50 = nlohmann::json::object(), stage_samples = nlohmann::json::object();
   for (int s = 0; s < kNumStages; ++s) {
     std::vector<double> v(samples.size());
     for (size_t i = 0; i < v.size(); ++i) v[i] = stage[i][s];
-    std::sort(v.begin(), v.end());
-    if (v.back() > 0) stage_p50[stage_name(s)] = percentile(v, 0.5);
+    std::vector<double> sorted_v = v;
+    std::sort(sorted_v.begin(), sorted_v.end());
+    if (sorted_v.back() <= 0) continue;
+    stage_p50[stage_name(s)] = percentile(sorted_v, 0.5);
+    stage_samples[stage_name(s)] = std::move(v);
   }
   const std::vector<int> cpus = affinity();
   const bool on_cuda = session->device() == Device::kCuda;
@@ -222,15 +228,7 @@ int cmd_bench(const std::vector<std::string>& argv) {
   };
   if (args.has("--json")) {
     j["samples_ms"] = samples;
-    // Each stage's time in every run, in run order: which stage a slow run lost its time in.
-    nlohmann::json stage_samples = nlohmann::json::object();
-    for (int s = 0; s < kNumStages; ++s) {
-      if (!stage_p50.contains(stage_name(s))) continue;  // a stage this model does not run
-      std::vector<double> v(samples.size());
-      for (size_t i = 0; i < v.size(); ++i) v[i] = stage[i][s];
-      stage_samples[stage_name(s)] = v;
-    }
-    j["stage_samples_ms"] = stage_samples;
+    j["stage_samples_ms"] = stage_samples;  // which stage a slow run lost its time in
     std::printf("%s\n", j.dump().c_str());
     return 0;
   }
