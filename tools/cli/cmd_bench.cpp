@@ -4,6 +4,7 @@
 // steady-state distribution (min/p50/p90/p99/p99.9/max/std), the fraction within the budget,
 // per-stage p50s, memory (arena, weights, peak RSS, minor-fault growth in steady state), threads,
 // CPU affinity and the build; the device that ran (auto says which it picked and why). Inputs are deterministic pseudo-random values of the right shapes.
+// --json adds every steady-state run's total and per-stage times.
 #include <sched.h>
 #include <sys/resource.h>
 
