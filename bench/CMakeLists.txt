@@ -55,12 +55,9 @@ foreach(src ${OSMI_BENCH_SOURCES})
   endif()
 endforeach()
 
-# bench/tail_probe (inference alternated with the noise floors) and bench/noise_floor: their JSON
-# and their argument errors, on the committed tiny model (registered here: bench/ is configured
-# after tests/, and only where Google Benchmark is).
-if(OSMI_BUILD_TESTS AND TARGET osmi-convert)
-  add_test(NAME bench_tail_probe
-           COMMAND ${OSMI_PYTHON} ${PROJECT_SOURCE_DIR}/tests/tools/test_tail_probe.py $<TARGET_FILE:tail_probe>
-                   $<TARGET_FILE:noise_floor> $<TARGET_FILE:osmi-convert>
-                   ${PROJECT_SOURCE_DIR}/tests/data/e2e_tiny/checkpoint.safetensors)
+# bench/noise_floor's JSON and its argument errors (registered here: bench/ is configured after
+# tests/, and only where Google Benchmark is).
+if(OSMI_BUILD_TESTS)
+  add_test(NAME bench_noise_floor
+           COMMAND ${OSMI_PYTHON} ${PROJECT_SOURCE_DIR}/tests/tools/test_noise_floor.py $<TARGET_FILE:noise_floor>)
 endif()

@@ -8,7 +8,7 @@ add_library(osmi_io STATIC io/npy.cpp io/ply.cpp io/dataset.cpp)
 target_include_directories(osmi_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(osmi_io PUBLIC osmi_runtime PRIVATE nlohmann_json::nlohmann_json)
 
-set(osmi_cli_sources cli/main.cpp cli/args.cpp cli/cmd_info.cpp cli/cmd_ot.cpp cli/cmd_bench.cpp cli/graph_stats.cpp)
+set(osmi_cli_sources cli/main.cpp cli/args.cpp cli/cmd_info.cpp cli/cmd_ot.cpp cli/cmd_bench.cpp cli/host_floors.cpp cli/graph_stats.cpp)
 if(OpenCV_FOUND)
   add_library(osmi_image STATIC io/image_io.cpp io/seg_provider.cpp)
   target_include_directories(osmi_image PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

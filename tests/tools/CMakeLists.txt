@@ -1,8 +1,8 @@
-add_executable(tools_io_test npy_test.cpp args_test.cpp ply_test.cpp seg_provider_test.cpp)
+add_executable(tools_io_test npy_test.cpp args_test.cpp ply_test.cpp seg_provider_test.cpp host_floors_test.cpp)
 target_compile_definitions(tools_io_test PRIVATE OSMI_SAMPLE_IMAGE="${PROJECT_SOURCE_DIR}/data/sample/image.png")
 target_link_libraries(tools_io_test PRIVATE osmi_io osmi_image GTest::gtest_main)
 target_include_directories(tools_io_test PRIVATE ${PROJECT_SOURCE_DIR}/tools)
-target_sources(tools_io_test PRIVATE ${PROJECT_SOURCE_DIR}/tools/cli/args.cpp)
+target_sources(tools_io_test PRIVATE ${PROJECT_SOURCE_DIR}/tools/cli/args.cpp ${PROJECT_SOURCE_DIR}/tools/cli/host_floors.cpp)
 gtest_discover_tests(tools_io_test)
 
 # CLI contract tests: run the real binaries as a user would.

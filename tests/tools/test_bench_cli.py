@@ -3,7 +3,8 @@
 forced with OSMI_ISA), --reference-kernels reports the reference path, both report the session's
 extra memory, the thread count / pinning options reach the report, and whether the DarkNets run
 side by side (default plan, 2 threads) or not (one thread, or osmi-convert --sequential-plan).
---json also carries every run's total and per-stage times.
+--json also carries every run's total and per-stage times, and --host-floors the noise floors
+timed between inferences.
 usage: test_bench_cli.py OSMI OSMI_CONVERT CHECKPOINT"""
 import json
 import os
@@ -37,6 +38,23 @@ with tempfile.TemporaryDirectory() as d:
     # By default the 3x3 stride-1 convs run as Winograd: their weights are transformed at create.
     assert j["conv3x3"] == "winograd" and j["session_converted_weight_bytes"] > 0, j
     # With --direct-conv a pre-packed file on the optimized kernels converts nothing at create.
+    # --host-floors: as many more inferences, each followed by a run of each fixed-work floor.
+    # Every figure is recomputed here from the samples (slow: over 1.3x the series' p50).
+    j = bench("--host-floors")
+    h = j["host_floors"]
+    assert h["slow_factor"] == 1.3 and h["stream_bytes"] > 0 and h["stream_bytes"] % 64 == 0, h
+    assert sorted(h["series"]) == ["gemm_l2", "model", "register", "stream"], h["series"].keys()
+    slow_model = [t > 1.3 * h["series"]["model"]["p50_ms"] for t in h["series"]["model"]["samples_ms"]]
+    for name, s in h["series"].items():
+        v = sorted(s["samples_ms"])
+        assert s["runs"] == len(v) == j["iters"] and v[0] > 0 and s["reps"] >= 1, (name, s)
+        assert (s["min_ms"], s["p50_ms"], s["max_ms"]) == (v[0], v[2], v[-1]), (name, s)  # 5 runs
+        slow = [t > 1.3 * s["p50_ms"] for t in s["samples_ms"]]
+        assert s["slow"] == sum(slow), (name, s)
+        assert s["slow_beside_model"] == sum(a and b for a, b in zip(slow, slow_model)), (name, s)
+    assert h["series"]["model"]["reps"] == 1, h
+    r = subprocess.run([osmi, "bench", "--model", model, "--iters", "3", "--host-floors"], capture_output=True, text=True)
+    assert r.returncode == 0 and "host floors (3 runs" in r.stdout and "gemm_l2" in r.stdout, r.stdout + r.stderr
     j = bench("--direct-conv")
     assert j["conv3x3"] == "direct" and j["session_converted_weight_bytes"] == 0, j
     assert j["concurrent_branches"] is False, j  # one thread

@@ -4,7 +4,8 @@
 // steady-state distribution (min/p50/p90/p99/p99.9/max/std), the fraction within the budget,
 // per-stage p50s, memory (arena, weights, peak RSS, minor-fault growth in steady state), threads,
 // CPU affinity and the build; the device that ran (auto says which it picked and why). Inputs are deterministic pseudo-random values of the right shapes.
-// --json adds every steady-state run's total and per-stage times.
+// --json adds every steady-state run's total and per-stage times. --host-floors then times the
+// host's noise floors between as many more inferences (host_floors.h).
 #include <sched.h>
 #include <sys/resource.h>
 
@@ -21,6 +22,7 @@
 #include "cli/args.h"
 #include "cli/commands.h"
 #include "cli/device_flag.h"
+#include "cli/host_floors.h"
 #include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
 #include "osmi/kernels/dispatch.h"
@@ -89,7 +91,7 @@ void fill_inputs(const Model& model, Session& s) {
 }  // namespace
 
 int cmd_bench(const std::vector<std::string>& argv) {
-  Args args(argv, {"--model", "--iters", "--warmup", "--threads", "--budget-ms", "--rate", kDeviceFlag, kPrecisionFlag}, {"--json", "--reference-kernels", "--pin", "--direct-conv", "--lock-memory", "--prefault"});
+  Args args(argv, {"--model", "--iters", "--warmup", "--threads", "--budget-ms", "--rate", kDeviceFlag, kPrecisionFlag}, {"--json", "--reference-kernels", "--pin", "--direct-conv", "--lock-memory", "--prefault", "--host-floors"});
   if (!args.positional().empty()) throw ArgError("unexpected argument '" + args.positional()[0] + "'");
   const std::string path = args.str("--model");
   const long iters = args.integer("--iters", 100, 1, 10000000);
@@ -227,6 +229,20 @@ int cmd_bench(const std::vector<std::string>& argv) {
       {"steady_minor_faults", u2.minor_faults - u1.minor_faults},
       {"steady_major_faults", u2.major_faults - u1.major_faults},
   };
+  if (args.has("--host-floors")) {
+    // After the steady-state figures are taken, so they are those of the model alone.
+    const auto infer = [&] {
+      const auto a = Clock::now();
+      st = session->run(&rs);
+      return st.ok() ? ms_between(a, Clock::now()) : -1.0;
+    };
+    const HostFloors h = run_host_floors(iters, p50,
+                                         session->mapped_weight_bytes_read() + session->converted_weight_bytes() +
+                                             session->arena_bytes() + session->extra_scratch_bytes(),
+                                         infer);
+    if (!st.ok()) throw std::runtime_error(st.message());
+    j["host_floors"] = host_floors_json(h, args.has("--json"));
+  }
   if (args.has("--json")) {
     j["samples_ms"] = samples;
     j["stage_samples_ms"] = stage_samples;  // which stage a slow run lost its time in
@@ -257,6 +273,7 @@ int cmd_bench(const std::vector<std::string>& argv) {
               session->converted_weight_bytes(), model->data_size(), session->mapped_weight_bytes_read(),
               u2.max_rss_kb, u2.minor_faults - u1.minor_faults);
   if (so.lock_memory) std::printf("locked (mlock, VmLck): %lld B\n", locked_bytes());
+  if (j.contains("host_floors")) print_host_floors(j["host_floors"]);
   return 0;
 }
 

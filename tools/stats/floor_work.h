@@ -1,4 +1,4 @@
-// Fixed work for the latency noise floors (bench/noise_floor, bench/tail_probe): the same
+// Fixed work for the latency noise floors (`osmi bench --host-floors`, bench/noise_floor): the same
 // amount of work every run, no allocation, no system call, so the spread of its run times is
 // the host's. Each kind sees a different part of the host's noise:
 //   RegisterWork  eight scalar multiply-add chains, nothing beyond registers: the CPU's share
@@ -13,13 +13,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <vector>
 
 #include "osmi/kernels/gemm.h"
 
-namespace osmi::bench {
+namespace osmi::stats {
 
 using FloorClock = std::chrono::steady_clock;
 
@@ -90,18 +88,4 @@ long calibrate_reps(Work& work, double target_ms, long start, double* sink) {
   return reps;
 }
 
-// The benches' one number parser: `text` must be a whole finite number in [lo, hi]; otherwise a
-// one-line "TOOL: FLAG: expected ..." on stderr and false.
-inline bool parse_number(const char* tool, const char* flag, const char* text, double lo, double hi,
-                         double* out) {
-  char* end = nullptr;
-  const double v = std::strtod(text, &end);
-  if (end == text || *end != '\0' || !std::isfinite(v) || v < lo || v > hi) {
-    std::fprintf(stderr, "%s: %s: expected a number in [%g, %g], got '%s'\n", tool, flag, lo, hi, text);
-    return false;
-  }
-  *out = v;
-  return true;
-}
-
-}  // namespace osmi::bench
+}  // namespace osmi::stats
