@@ -1,5 +1,6 @@
 // osmi bench --model M.osmi [--iters N] [--warmup N] [--threads N] [--budget-ms B] [--rate HZ] [--json]
-//            [--reference-kernels] [--pin] [--device cpu|cuda|auto] [--precision tf32|fp32]
+//            [--reference-kernels] [--pin] [--direct-conv] [--lock-memory] [--prefault] [--host-floors]
+//            [--device cpu|cuda|auto] [--precision tf32|fp32]
 // Latency as a real-time user needs it (issue 5, spec §16): init, first run, warm-up, then the
 // steady-state distribution (min/p50/p90/p99/p99.9/max/std), the fraction within the budget,
 // per-stage p50s, memory (arena, weights, peak RSS, minor-fault growth in steady state), threads,

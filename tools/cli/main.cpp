@@ -16,7 +16,7 @@ void usage() {
                "      [--threads N] [--budget-ms B] [--mask OUT.png] [--overlay OUT.png] [--json] [--direct-conv]\n"
                "  ot --source S.npy --target T.npy [--reg E] [--max-iters N] [--tol T] [--json]\n"
                "  bench --model M.osmi [--iters N] [--warmup N] [--threads N] [--budget-ms B] [--rate HZ] [--json]\n"
-               "        [--reference-kernels] [--pin] [--direct-conv] [--lock-memory] [--prefault]\n"
+               "        [--reference-kernels] [--pin] [--direct-conv] [--lock-memory] [--prefault] [--host-floors]\n"
                "  eval --model M.osmi --dataset DIR [--threads N] [--json] [--direct-conv]\n");
 }
 }  // namespace
