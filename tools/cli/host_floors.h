@@ -6,7 +6,8 @@
 // marks a slow moment of the host, not of the runtime; a floor timed in another stretch of time
 // cannot tell, on a host whose noise comes and goes in bursts. The floors run on the calling
 // thread only: with more threads they still mark the host's slow moments, but do not measure
-// the same kind of load.
+// the same kind of load. The loop is not paced (--rate applies to the steady-state runs only),
+// and on a CUDA session the floors still run on the CPU.
 #pragma once
 #include <functional>
 #include <nlohmann/json.hpp>
