@@ -353,8 +353,8 @@ int main(int argc, char** argv) {
     }
   // The backbone and the cache probes run the best ISA of the host; their rows are named after
   // it, so an AVX2-only host's report finds them where its other "ours" rows are.
-  const std::string best = has512 ? "avx512" : has2 ? "avx2" : "scalar";
   const k::Isa best_isa = has512 ? k::Isa::Avx512 : has2 ? k::Isa::Avx2 : k::Isa::Scalar;
+  const std::string best = k::isa_name(best_isa);
   for (const ProbeCase& p : kProbes) {
     const ConvCase* full = nullptr;
     for (const ConvCase& c : kConvs)

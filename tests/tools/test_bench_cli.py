@@ -37,7 +37,6 @@ with tempfile.TemporaryDirectory() as d:
         assert sum(v[i] for v in stages.values()) <= total, (i, total, stages)
     # By default the 3x3 stride-1 convs run as Winograd: their weights are transformed at create.
     assert j["conv3x3"] == "winograd" and j["session_converted_weight_bytes"] > 0, j
-    # With --direct-conv a pre-packed file on the optimized kernels converts nothing at create.
     # --host-floors: as many more inferences, each followed by a run of each fixed-work floor.
     # Every figure is recomputed here from the samples (slow: over 1.3x the series' p50).
     j = bench("--host-floors")
@@ -55,6 +54,7 @@ with tempfile.TemporaryDirectory() as d:
     assert h["series"]["model"]["reps"] == 1, h
     r = subprocess.run([osmi, "bench", "--model", model, "--iters", "3", "--host-floors"], capture_output=True, text=True)
     assert r.returncode == 0 and "host floors (3 runs" in r.stdout and "gemm_l2" in r.stdout, r.stdout + r.stderr
+    # With --direct-conv a pre-packed file on the optimized kernels converts nothing at create.
     j = bench("--direct-conv")
     assert j["conv3x3"] == "direct" and j["session_converted_weight_bytes"] == 0, j
     assert j["concurrent_branches"] is False, j  # one thread

@@ -130,13 +130,15 @@ int cmd_bench(const std::vector<std::string>& argv) {
   st = session->run(&rs);
   if (!st.ok()) throw std::runtime_error(st.message());
   const double first_ms = ms_between(t1, Clock::now());
-  std::vector<double> warm(static_cast<size_t>(warmup));
-  for (auto& w : warm) {
+  // One timed run: its wall time in ms, or -1 with st holding the failure.
+  const auto timed_run = [&] {
     const auto a = Clock::now();
     st = session->run(&rs);
-    if (!st.ok()) throw std::runtime_error(st.message());
-    w = ms_between(a, Clock::now());
-  }
+    return st.ok() ? ms_between(a, Clock::now()) : -1.0;
+  };
+  std::vector<double> warm(static_cast<size_t>(warmup));
+  for (auto& w : warm)
+    if ((w = timed_run()) < 0) throw std::runtime_error(st.message());
 
   // Steady state: every buffer is allocated up front so the measured loop itself allocates
   // nothing and the minor-fault delta reflects the runtime alone.
@@ -150,11 +152,7 @@ int cmd_bench(const std::vector<std::string>& argv) {
       std::this_thread::sleep_until(next);
       next += std::chrono::duration_cast<Clock::duration>(period);
     }
-    const auto a = Clock::now();
-    st = session->run(&rs);
-    const auto b = Clock::now();
-    if (!st.ok()) throw std::runtime_error(st.message());
-    samples[static_cast<size_t>(i)] = ms_between(a, b);
+    if ((samples[static_cast<size_t>(i)] = timed_run()) < 0) throw std::runtime_error(st.message());
     for (int s = 0; s < kNumStages; ++s) stage[static_cast<size_t>(i)][s] = rs.stage_ms[s];
   }
   const Usage u2 = usage();
@@ -232,15 +230,10 @@ int cmd_bench(const std::vector<std::string>& argv) {
   };
   if (args.has("--host-floors")) {
     // After the steady-state figures are taken, so they are those of the model alone.
-    const auto infer = [&] {
-      const auto a = Clock::now();
-      st = session->run(&rs);
-      return st.ok() ? ms_between(a, Clock::now()) : -1.0;
-    };
     const HostFloors h = run_host_floors(iters, p50,
                                          session->mapped_weight_bytes_read() + session->converted_weight_bytes() +
                                              session->arena_bytes() + session->extra_scratch_bytes(),
-                                         infer);
+                                         timed_run);
     if (!st.ok()) throw std::runtime_error(st.message());
     j["host_floors"] = host_floors_json(h, args.has("--json"));
   }

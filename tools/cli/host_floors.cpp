@@ -3,7 +3,7 @@
 
 #include <algorithm>
 #include <cstdio>
-#include <string>
+#include <cstring>
 
 #include "stats/floor_work.h"
 #include "stats/percentile.h"
@@ -82,11 +82,10 @@ void print_host_floors(const nlohmann::json& j) {
   for (const char* name : {"model", "register", "stream", "gemm_l2"}) {  // run order, not the JSON's
     if (!s.contains(name)) continue;
     const nlohmann::json& e = s.at(name);
-    const std::string key = name;
     std::printf("  %-9s p50 %.3f  p99/p50 %.3f  p99.9/p50 %.3f  slow %ld", name, e.at("p50_ms").get<double>(),
                 e.at("p99_over_p50").get<double>(), e.at("p999_over_p50").get<double>(), e.at("slow").get<long>());
-    if (key != "model") std::printf(", %ld of them beside a slow inference", e.at("slow_beside_model").get<long>());
-    if (key == "stream") std::printf("  (%zu B read per run)", j.at("stream_bytes").get<size_t>() * e.at("reps").get<size_t>());
+    if (std::strcmp(name, "model") != 0) std::printf(", %ld of them beside a slow inference", e.at("slow_beside_model").get<long>());
+    if (std::strcmp(name, "stream") == 0) std::printf("  (%zu B read per run)", j.at("stream_bytes").get<size_t>() * e.at("reps").get<size_t>());
     std::printf("\n");
   }
 }
