@@ -74,6 +74,7 @@ add_subdirectory(models/trained)  # converts the shipped demo checkpoints
 if(OSMI_BUILD_TOOLS)
   add_subdirectory(tools)
 endif()
+include(cmake/osmi_install.cmake)  # cmake --install, find_package(osmi)
 if(OSMI_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
     message(FATAL_ERROR "OSMI_FUZZ needs clang (libFuzzer); use the `fuzz` preset")

@@ -73,7 +73,10 @@ set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/winograd_f2x3_transforms.cpp
 set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/src/conv2d_winograd.cpp
   APPEND PROPERTY COMPILE_OPTIONS -ffp-contract=off)
 add_library(osmi_kernels STATIC ${OSMI_KERNEL_BUILD_SOURCES})
-target_include_directories(osmi_kernels PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(osmi_kernels PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+# Installed: include/ (cmake/osmi_install.cmake); the headers need C++17 (string_view).
+target_compile_features(osmi_kernels PUBLIC cxx_std_17)
+add_library(osmi::kernels ALIAS osmi_kernels)
 target_compile_definitions(osmi_kernels PUBLIC
   $<$<BOOL:${osmi_is_x86}>:OSMI_KERNELS_X86=1> $<$<BOOL:${osmi_is_arm}>:OSMI_KERNELS_ARM=1>)
 find_package(Threads REQUIRED)

@@ -14,10 +14,14 @@ add_custom_target(osmi_schema DEPENDS ${OSMI_SCHEMA_HEADER})
 file(GLOB OSMI_RUNTIME_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(osmi_runtime STATIC ${OSMI_RUNTIME_SOURCES} ${OSMI_SCHEMA_HEADER})
 add_dependencies(osmi_runtime osmi_schema)
+# The generated schema header and FlatBuffers stay build-tree only: no public header includes
+# them (the converter and tests in this tree do), so an installed osmi::runtime needs neither.
 target_include_directories(osmi_runtime
-  PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include ${CMAKE_CURRENT_BINARY_DIR}/generated
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+         $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(osmi_runtime PUBLIC osmi_kernels osmi_flatbuffers)
+target_link_libraries(osmi_runtime PUBLIC osmi_kernels $<BUILD_INTERFACE:osmi_flatbuffers>)
+add_library(osmi::runtime ALIAS osmi_runtime)
 
 # CUDA backend (docs/cuda.md): only with -DOSMI_CUDA=ON; src/cuda is outside the glob above.
 if(OSMI_CUDA)

@@ -28,7 +28,7 @@ set(OSMI_TEST_DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
 add_library(osmi_test_alloc_counter OBJECT ${CMAKE_CURRENT_SOURCE_DIR}/common/alloc_counter.cpp)
 target_include_directories(osmi_test_alloc_counter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/common)
 
-set(osmi_test_dirs io kernels runtime converter text pipeline darknet ablation paper robustness)
+set(osmi_test_dirs io kernels runtime converter text pipeline darknet ablation paper robustness install)
 if(TARGET osmi_image)
   list(APPEND osmi_test_dirs tools)  # CLI tests drive the osmi binary with images (OpenCV)
 endif()

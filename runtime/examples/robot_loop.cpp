@@ -1,6 +1,7 @@
 // A robot process using osmi as a library: load once, then per camera frame hand over memory and
 // get the target's polygon and mask. No files, no allocation per frame.
-// Build: part of the tree (target osmi_example_robot_loop). Run: osmi_example_robot_loop M.osmi
+// Build: in the tree (target osmi_example_robot_loop), or outside it against an installed osmi
+// (find_package(osmi), target osmi::runtime: tests/install). Run: osmi_example_robot_loop M.osmi
 #include <cstdio>
 #include <vector>
 

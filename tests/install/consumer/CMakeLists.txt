@@ -1,0 +1,30 @@
+# A robot's own project using an installed osmi: the library example plus one translation unit
+# per installed header (each must compile on its own, with only the package's include path).
+cmake_minimum_required(VERSION 3.16)
+project(osmi_consumer LANGUAGES CXX)
+set(OSMI_REQUEST_VERSION 0.1 CACHE STRING "version passed to find_package")
+set(OSMI_EXAMPLE_SOURCE "" CACHE FILEPATH "runtime/examples/robot_loop.cpp")
+# No CMAKE_CXX_STANDARD here: the exported targets must carry the standard their headers need.
+find_package(osmi ${OSMI_REQUEST_VERSION} REQUIRED CONFIG)
+
+add_executable(robot_loop ${OSMI_EXAMPLE_SOURCE})
+target_link_libraries(robot_loop PRIVATE osmi::runtime)
+
+get_target_property(osmi_includes osmi::runtime INTERFACE_INCLUDE_DIRECTORIES)
+set(header_tus)
+foreach(dir ${osmi_includes})
+  file(GLOB_RECURSE headers RELATIVE ${dir} ${dir}/osmi/*.h)
+  foreach(h ${headers})
+    string(MAKE_C_IDENTIFIER ${h} id)
+    set(tu ${CMAKE_CURRENT_BINARY_DIR}/headers/${id}.cpp)
+    file(WRITE ${tu} "#include <${h}>\n#include <${h}>  // and include guards\n")
+    list(APPEND header_tus ${tu})
+  endforeach()
+endforeach()
+list(LENGTH header_tus n)
+if(n LESS 10)
+  message(FATAL_ERROR "only ${n} installed osmi headers found under ${osmi_includes}")
+endif()
+message(STATUS "osmi ${osmi_VERSION}: ${n} installed headers")
+add_library(header_check OBJECT ${header_tus})
+target_link_libraries(header_check PRIVATE osmi::runtime osmi::kernels)
