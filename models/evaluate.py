@@ -60,6 +60,7 @@ def score(pred_uv: np.ndarray, samples: List[Dict], width: int, height: int, pml
         ious.append(iou(vertices_to_mask(uv, height, width), s["mask"]))
         if with_pml:
             gt = torch.from_numpy(np.asarray(s["gt_polygon"], np.float64) / scale)
+            gt = gt[(gt >= 0).all(dim=1)]  # §11: drop SeqTR's -1 padding rows (as pml_loss does)
             pmls.append(float(sinkhorn_cost(torch.from_numpy(np.asarray(uv, np.float64)), gt, pml_reg)[0]))
     res = {"n": len(samples), "miou": 100.0 * miou(ious), "p50": 100.0 * precision_at(ious, 0.5),
            "p70": 100.0 * precision_at(ious, 0.7), "ious": [float(v) for v in ious]}

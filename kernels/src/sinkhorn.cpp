@@ -92,4 +92,16 @@ SinkhornResult sinkhorn_points(int n1, const double* src, int n2, const double* 
   return sinkhorn_log(n1, n2, a, b, cost, reg, max_iter, tol, b + n2);
 }
 
+int compact_valid_gt_vertices(int n, double* xy) {
+  int kept = 0;
+  for (int i = 0; i < n; ++i) {
+    const double u = xy[2 * i], v = xy[2 * i + 1];
+    if (!(u >= 0.0 && v >= 0.0)) continue;  // (-1, -1) padding; NaN is not valid either
+    xy[2 * kept] = u;
+    xy[2 * kept + 1] = v;
+    ++kept;
+  }
+  return kept;
+}
+
 }  // namespace osmi::kernels

@@ -213,3 +213,32 @@ TEST_P(SinkhornSimd, BatchMatchesReferencePerProblem) {
 
 INSTANTIATE_TEST_SUITE_P(Isa, SinkhornSimd, ::testing::ValuesIn(osmi::test::supported_isas()),
                          osmi::test::isa_param_name);
+
+// Spec §11: GT rows padded with -1 are dropped before PML; the rest keep their order, and the
+// cost is then that of the valid rows alone (independent of where the padding sat).
+TEST(SinkhornPadding, CompactsValidGtVerticesInOrderAndDropsNegativeRows) {
+  std::vector<double> xy = {0.1, 0.2, -1, -1, 0.0, 1.0, 0.5, -0.25, -1, -1, 0.7, 0.3,
+                            std::numeric_limits<double>::quiet_NaN(), 0.4};
+  EXPECT_EQ(k::compact_valid_gt_vertices(7, xy.data()), 3);
+  const std::vector<double> want = {0.1, 0.2, 0.0, 1.0, 0.7, 0.3};
+  EXPECT_EQ(std::vector<double>(xy.begin(), xy.begin() + 6), want);
+  std::vector<double> all_pad = {-1, -1, -1, -1};
+  EXPECT_EQ(k::compact_valid_gt_vertices(2, all_pad.data()), 0);
+
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<double> src(20), valid(12);
+  for (double& v : src) v = u(rng);
+  for (double& v : valid) v = u(rng);
+  std::vector<double> padded = {-1, -1};
+  padded.insert(padded.end(), valid.begin(), valid.begin() + 6);
+  padded.insert(padded.end(), {-1, -1, -1, -1});
+  padded.insert(padded.end(), valid.begin() + 6, valid.end());
+  const int n = k::compact_valid_gt_vertices(static_cast<int>(padded.size() / 2), padded.data());
+  ASSERT_EQ(n, 6);
+  std::vector<double> s1(k::sinkhorn_points_scratch_doubles_simd(10, 6)), s2(s1.size());
+  const auto a = k::sinkhorn_points(10, src.data(), 6, valid.data(), 0.01, 1000, 1e-9, s1.data());
+  const auto b = k::sinkhorn_points(10, src.data(), n, padded.data(), 0.01, 1000, 1e-9, s2.data());
+  EXPECT_EQ(a.cost, b.cost);
+  EXPECT_EQ(a.iterations, b.iterations);
+}

@@ -36,10 +36,12 @@ if os.path.exists(trained):
 else:
     print(f"note: {trained} not in the tree; random weights only")
 
+full_gt_eval = {}
 for label, ckpt in checkpoints:
     model = os.path.join(tmp, os.path.basename(ckpt) + ".osmi")
     ok_run(convert, "--weights", ckpt, "-o", model)
     rt = json.loads(ok_run(osmi, "eval", "--model", model, "--dataset", dataset, "--json"))
+    full_gt_eval[label] = rt
     pt = json.loads(ok_run(py, os.path.join(root, "models", "evaluate.py"), "--weights", ckpt, "--dataset", dataset,
                            "--json"))
     n = rt["samples"]
@@ -57,6 +59,38 @@ for label, ckpt in checkpoints:
     overlap = sum(p["iou"] > 0 for p in rt["per_sample"])
     check(nonempty >= n // 2 and overlap >= 2,
           f"{label}: {nonempty}/{n} masks non-empty, {overlap}/{n} overlap the GT (a meaningful comparison)")
+
+# Spec §11: a GT with n < 10 valid vertices is padded with -1 rows, and PML uses the n valid ones.
+# The same samples with gt_polygon cut to 7 vertices, once as they are and once padded back to 10
+# rows with [-1, -1] (at the end and in the middle): the runtime's PML must be identical, and the
+# PyTorch evaluator must agree on the padded set.
+with open(os.path.join(dataset, "dataset.json")) as f:
+    manifest = json.load(f)
+for key in ("image", "seg", "points", "gt_mask", "h_llp", "h_vci", "ova_feats"):
+    for smp in manifest["samples"]:
+        if key in smp:
+            smp[key] = os.path.join(dataset, smp[key])
+cut, padded = json.loads(json.dumps(manifest)), json.loads(json.dumps(manifest))
+for c, p in zip(cut["samples"], padded["samples"]):
+    c["gt_polygon"] = c["gt_polygon"][:7]
+    p["gt_polygon"] = c["gt_polygon"][:3] + [[-1.0, -1.0]] + c["gt_polygon"][3:] + [[-1.0, -1.0]] * 2
+results = {}
+for name, m in (("cut", cut), ("padded", padded)):
+    d = os.path.join(tmp, name)
+    os.makedirs(d)
+    with open(os.path.join(d, "dataset.json"), "w") as f:
+        json.dump(m, f)
+    results[name] = d
+model = os.path.join(tmp, os.path.basename(random_ckpt) + ".osmi")
+rt_cut = json.loads(ok_run(osmi, "eval", "--model", model, "--dataset", results["cut"], "--json"))
+rt_pad = json.loads(ok_run(osmi, "eval", "--model", model, "--dataset", results["padded"], "--json"))
+pt_pad = json.loads(ok_run(py, os.path.join(root, "models", "evaluate.py"), "--weights", random_ckpt,
+                           "--dataset", results["padded"], "--json"))
+check([p["pml"] for p in rt_pad["per_sample"]] == [p["pml"] for p in rt_cut["per_sample"]],
+      "-1 padded GT: per-sample PML identical to the unpadded 7-vertex GT")
+check(rt_pad["mean_pml"] != full_gt_eval["random demo"]["mean_pml"], "the 7-vertex GT changes PML (the comparison is not vacuous)")
+rel = abs(rt_pad["mean_pml"] - pt_pad["pml"]) / max(abs(pt_pad["pml"]), 1e-12)
+check(rel <= 1e-4, f"-1 padded GT: runtime vs PyTorch mean PML relative |Δ| = {rel:.2e} <= 1e-4")
 
 if not checks.failures and os.environ.get("OSMI_KEEP_TMP") != "1":
     shutil.rmtree(tmp, ignore_errors=True)

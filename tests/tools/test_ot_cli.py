@@ -39,4 +39,28 @@ for k, (n1, n2, reg) in enumerate(cases):
     print(f"case {k}: {n1}x{n2} reg={reg} osmi={got['cost']:.12g} pot={want:.12g} rel={rel:.2e} "
           f"iters osmi={got['iterations']} pot_log_niter={log.get('niter')} {'ok' if ok else 'FAIL'}")
     failures += not ok
+
+# Spec §11: target rows padded with -1 are not vertices ("use the n valid ones"): a 10-point
+# target with 3 padding rows (at the start, middle and end) costs what POT gives on the 7 others.
+src = rng.random((10, 2))
+valid = rng.random((7, 2))
+dst = np.vstack([[-1.0, -1.0], valid[:4], [[-1.0, -1.0]], valid[4:], [[-1.0, -1.0]]])
+s_path, t_path = os.path.join(tmp, "s_pad.npy"), os.path.join(tmp, "t_pad.npy")
+np.save(s_path, src)
+np.save(t_path, dst)
+got = json.loads(subprocess.run([osmi, "ot", "--source", s_path, "--target", t_path, "--json"],
+                                capture_output=True, text=True, check=True).stdout)
+M = ot.dist(src, valid, metric="euclidean")
+plan = ot.bregman.sinkhorn_log(np.full(10, 0.1), np.full(7, 1 / 7), M, 0.01, numItermax=1000, stopThr=1e-9)
+want = float(np.sum(M * plan))
+rel = abs(got["cost"] - want) / want
+ok = rel <= 1e-6 and got["n_target"] == 7 and got["n_target_padding"] == 3
+print(f"padded target: osmi={got['cost']:.12g} pot(valid rows)={want:.12g} rel={rel:.2e} "
+      f"n_target={got['n_target']} padding={got['n_target_padding']} {'ok' if ok else 'FAIL'}")
+failures += not ok
+np.save(t_path, np.full((4, 2), -1.0))
+out = subprocess.run([osmi, "ot", "--source", s_path, "--target", t_path], capture_output=True, text=True)
+ok = out.returncode != 0 and "no valid vertex" in out.stderr and len(out.stderr.strip().splitlines()) == 1
+print(f"all-padding target: rc={out.returncode} stderr={out.stderr.strip()!r} {'ok' if ok else 'FAIL'}")
+failures += not ok
 sys.exit(1 if failures else 0)

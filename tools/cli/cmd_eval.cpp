@@ -2,7 +2,8 @@
 // "osmi-synth-v1" dataset (tools/io/dataset.h), every sample run through the Pipeline exactly as
 // `osmi run` runs a frame (tools/cli/frame_source.h). Spec §10.4 (IoU at the original size, mIoU =
 // mean of per-sample IoUs, P@k strictly greater, in %), §11 (PML: Sinkhorn cost between the
-// normalised predicted vertices and gt_polygon / [W, H], float64, reg = the model's pml_reg), §16.
+// normalised predicted vertices and gt_polygon / [W, H] without its -1 padding rows, float64,
+// reg = the model's pml_reg), §16.
 #include <unistd.h>
 
 #include <algorithm>
@@ -181,13 +182,16 @@ int cmd_eval(const std::vector<std::string>& argv) {
     r.total_ms = fr.total_ms;
     r.iou = mask_iou(fr.mask, gt, &r.mask_area);
     // §11 PML in normalised coordinates: the network's Ŷ against gt_polygon / [W, H].
-    const int n1 = fr.num_vertices, n2 = static_cast<int>(s.gt_polygon.size() / 2);
+    const int n1 = fr.num_vertices, gt_rows = static_cast<int>(s.gt_polygon.size() / 2);
     pred.assign(fr.vertices_normalized, fr.vertices_normalized + 2 * n1);
     gt_norm.resize(s.gt_polygon.size());
-    for (int k = 0; k < n2; ++k) {
+    for (int k = 0; k < gt_rows; ++k) {
       gt_norm[2 * k] = s.gt_polygon[2 * k] / double(fr.width);
       gt_norm[2 * k + 1] = s.gt_polygon[2 * k + 1] / double(fr.height);
     }
+    // §11: GT rows padded with -1 (SeqTR) are dropped; PML uses the n valid vertices.
+    const int n2 = kernels::compact_valid_gt_vertices(gt_rows, gt_norm.data());
+    if (n2 == 0) throw std::runtime_error(names.prefix + "gt_polygon has no valid vertex (every row has a negative coordinate, spec §11's -1 padding)");
     ot_scratch.resize(kernels::sinkhorn_points_scratch_doubles_simd(n1, n2));
     const kernels::SinkhornResult ot = kernels::sinkhorn_points(n1, pred.data(), n2, gt_norm.data(), cfg.pml_reg(),
                                                                 1000, 1e-9, ot_scratch.data());

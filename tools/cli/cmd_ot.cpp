@@ -1,5 +1,6 @@
 // osmi ot --source S.npy --target T.npy [--reg E] [--max-iters N] [--tol T] [--json]
-// Entropic OT between two uniform point sets with Euclidean cost, spec §11, float64.
+// Entropic OT between two uniform point sets with Euclidean cost, spec §11, float64. Target rows
+// with a negative coordinate are the GT's -1 padding and are dropped (§11, "use the n valid ones").
 #include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
@@ -36,6 +37,12 @@ int cmd_ot(const std::vector<std::string>& argv) {
   int n1 = 0, n2 = 0;
   std::vector<double> src = load_points("--source", args.str("--source"), &n1);
   std::vector<double> dst = load_points("--target", args.str("--target"), &n2);
+  // §11: the target is the GT polygon, whose rows padded with -1 (SeqTR) are not vertices.
+  const int n_target_rows = n2;
+  n2 = kernels::compact_valid_gt_vertices(n2, dst.data());
+  if (n2 == 0)
+    throw ArgError("--target " + args.str("--target") + ": no valid vertex (every row has a negative coordinate, " +
+                   "spec §11's -1 padding)");
   const double reg = args.number("--reg", 0.01, 1e-6, 1e6);
   const long iters = args.integer("--max-iters", 1000, 1, 10000000);
   const double tol = args.number("--tol", 1e-9, 0.0, 1e6);
@@ -49,11 +56,14 @@ int cmd_ot(const std::vector<std::string>& argv) {
   if (!std::isfinite(r.cost)) throw std::runtime_error("Sinkhorn produced a non-finite cost (reg too small?)");
   if (args.has("--json")) {
     nlohmann::json j = {{"cost", r.cost}, {"iterations", r.iterations}, {"marginal_error", r.marginal_error},
-                        {"reg", reg}, {"n_source", n1}, {"n_target", n2}};
+                        {"reg", reg}, {"n_source", n1}, {"n_target", n2},
+                        {"n_target_padding", n_target_rows - n2}};
     std::printf("%s\n", j.dump().c_str());
   } else {
-    std::printf("cost %.12g  iterations %d  marginal_error %.3g  (reg %g, %dx%d)\n", r.cost,
+    std::printf("cost %.12g  iterations %d  marginal_error %.3g  (reg %g, %dx%d", r.cost,
                 r.iterations, r.marginal_error, reg, n1, n2);
+    if (n_target_rows > n2) std::printf("; %d padding target rows dropped", n_target_rows - n2);
+    std::printf(")\n");
   }
   return 0;
 }

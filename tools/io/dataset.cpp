@@ -74,6 +74,10 @@ class SampleReader {
       out.push_back(finite(p[0], key));
       out.push_back(finite(p[1], key));
     }
+    // Spec §11: rows with a negative coordinate are SeqTR's -1 padding, which PML drops.
+    bool any_valid = false;
+    for (size_t i = 0; i < out.size(); i += 2) any_valid |= out[i] >= 0 && out[i + 1] >= 0;
+    if (!any_valid) fail(key, "no valid vertex (every row has a negative coordinate: -1 padding only)");
     return out;
   }
 

@@ -44,4 +44,11 @@ size_t sinkhorn_points_scratch_doubles_simd(int n1, int n2);
 SinkhornResult sinkhorn_points(int n1, const double* src, int n2, const double* dst, double reg,
                                int max_iter, double tol, double* scratch);
 
+// PML's ground-truth vertices (spec §11: "if a GT has only n < 10 valid vertices (SeqTR pads
+// with -1), use the n valid ones"). A vertex with a negative coordinate is padding: valid ones
+// are normalised (u, v) in [0, 1], SeqTR's padding is (-1, -1), and models/sinkhorn.py pml_loss
+// drops rows by the same rule (y >= 0 in both coordinates). Moves the valid vertices of xy [n][2]
+// to its front, in their order, and returns how many there are (0: none is valid).
+int compact_valid_gt_vertices(int n, double* xy);
+
 }  // namespace osmi::kernels
