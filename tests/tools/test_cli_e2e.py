@@ -107,6 +107,14 @@ gm = g["mask"][2].astype(bool)
 union = np.logical_or(gm, mask > 0).sum()
 iou = 1.0 if union == 0 else np.logical_and(gm, mask > 0).sum() / union
 check(iou >= 0.999, f"mask IoU vs PyTorch golden = {iou:.5f} >= 0.999")
+# §16: --mask is an 8-bit PNG whatever its name says (not a lossy JPEG for ".jpg", not an error
+# without an extension), with the same bytes as the ".png" one.
+for other in ("mask.jpg", "mask_no_extension"):
+    other_path = os.path.join(tmp, other)
+    run(*(args + ["--mask", other_path]))
+    with open(other_path, "rb") as f_other, open(mask_path, "rb") as f_png:
+        same = f_other.read() == f_png.read()
+    check(same and Image.open(other_path).format == "PNG", f"--mask {other} is the same 8-bit PNG")
 check(set(out["timing_ms"]) >= {"total", "preprocess", "postprocess"}, "timing_ms has total/preprocess/postprocess")
 check(isinstance(out["deadline_met"], bool) and out["arena_bytes"] == info["session_arena_bytes"],
       "deadline_met is bool and arena_bytes == info's session arena")

@@ -47,6 +47,8 @@ cases = [
     (["info", os.path.join(tmp, "nope.osmi")], "nope.osmi"),
     (["run", "--model", empty, "--image", "x.png", "--camera", "1,2"], "empty.osmi"),
     (["run", "--image", "x.png"], "--model is required"),
+    ([], "missing command"),
+    (["bogus"], "unknown command 'bogus'"),
     (["run", "--model", empty, "--image", "x.png", "--threads", "0"], "--threads"),
     (["run", "--model", empty, "--image", "x.png", "--budget-ms", "nan"], "--budget-ms"),
 ]

@@ -7,8 +7,8 @@
 #include "cli/commands.h"
 
 namespace {
-void usage() {
-  std::fprintf(stderr,
+void usage(FILE* out) {
+  std::fprintf(out,
                "usage: osmi <command> [options]\n"
                "  info M.osmi [--json]\n"
                "  run --model M.osmi --image IMG.png [--seg SEG.png] (--llp H.npy | --instruction TEXT)\n"
@@ -22,13 +22,13 @@ void usage() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2) {
-    usage();
+  if (argc < 2) {  // bad input like any other: one line (§16); the usage is what --help is for
+    std::fprintf(stderr, "osmi: missing command (info, run, ot, bench, eval; osmi --help shows the usage)\n");
     return 2;
   }
   const std::string cmd = argv[1];
   if (cmd == "--help" || cmd == "-h" || cmd == "help") {
-    usage();
+    usage(stdout);
     return 0;
   }
   std::vector<std::string> args(argv + 2, argv + argc);

@@ -101,15 +101,24 @@ void rgb_to_planar(const cv::Mat& rgb, int w, int h, double pixel_scale, float* 
   }
 }
 
+// Spec §16: the mask is an 8-bit PNG whatever the file is called. cv::imwrite would pick the
+// codec from the extension (a lossy JPEG for "m.jpg", with values other than 0 and 255), so the
+// PNG is encoded here and the bytes written as they are.
 void write_mask_png(const std::string& path, const std::vector<uint8_t>& mask, int w, int h) {
   cv::Mat m(h, w, CV_8UC1, const_cast<uint8_t*>(mask.data()));
+  std::vector<uint8_t> png;
   bool ok = false;
   try {
-    ok = cv::imwrite(path, m);
+    ok = cv::imencode(".png", m, png);
   } catch (const cv::Exception&) {
     ok = false;
   }
-  if (!ok) throw std::runtime_error("--mask " + path + ": cannot write PNG");
+  if (!ok) throw std::runtime_error("--mask " + path + ": PNG encoding failed");
+  FILE* f = std::fopen(path.c_str(), "wb");
+  if (!f) throw std::runtime_error("--mask " + path + ": cannot write PNG (" + std::strerror(errno) + ")");
+  const bool written = std::fwrite(png.data(), 1, png.size(), f) == png.size();
+  const int close_rc = std::fclose(f);
+  if (!written || close_rc != 0) throw std::runtime_error("--mask " + path + ": cannot write PNG (short write)");
 }
 
 void write_overlay(const std::string& path, const cv::Mat& rgb, const std::vector<uint8_t>& mask,
