@@ -12,7 +12,8 @@ struct Cand {
 // "a is farther than b": the heap keeps the farthest kept candidate on top.
 inline bool farther(const Cand& a, const Cand& b) { return a.d2 > b.d2 || (a.d2 == b.d2 && a.idx > b.idx); }
 
-inline double dist2(const float* p, const double c[3]) {
+template <typename T>
+inline double dist2(const T* p, const double c[3]) {
   const double dx = double(p[0]) - c[0], dy = double(p[1]) - c[1], dz = double(p[2]) - c[2];
   return dx * dx + dy * dy + dz * dz;
 }
@@ -31,8 +32,9 @@ void sift_down(uint32_t* heap, double* d2, size_t k, size_t i) {
 
 }  // namespace
 
-void select_nearest(const float* xyz, size_t n, size_t stride, const double cam[3], size_t k,
-                    uint32_t* out) {
+template <typename T>
+void select_nearest_impl(const T* xyz, size_t n, size_t stride, const double cam[3], size_t k,
+                         uint32_t* out) {
   if (k == 0 || n < k) return;
   // Distances of the kept candidates live on the stack for the usual k (N_near = 10); larger k
   // falls back to recomputing them, which keeps the function allocation-free.
@@ -82,6 +84,16 @@ void select_nearest(const float* xyz, size_t n, size_t stride, const double cam[
     std::swap(d2[0], d2[end - 1]);
     sift_down(out, d2, end - 1, 0);
   }
+}
+
+void select_nearest(const float* xyz, size_t n, size_t stride, const double cam[3], size_t k,
+                    uint32_t* out) {
+  select_nearest_impl(xyz, n, stride, cam, k, out);
+}
+
+void select_nearest(const double* xyz, size_t n, size_t stride, const double cam[3], size_t k,
+                    uint32_t* out) {
+  select_nearest_impl(xyz, n, stride, cam, k, out);
 }
 
 }  // namespace osmi::kernels

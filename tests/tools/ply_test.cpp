@@ -124,6 +124,50 @@ TEST(Ply, AsciiAndBinaryGiveTheNearestFeatures) {
   }
 }
 
+// A map-frame cloud stored as double: points 1 mm apart near x = 1e5 m, where a float's step is
+// 7.8 mm. Rounded to float they would merge into ties won by lower indices; the spec's distance
+// picks the points truly nearest the camera, which sits past the last one.
+TEST(Ply, DoubleCoordinatesAreSelectedWithoutFloatRounding) {
+  const size_t n = 40, k = 10, d = 2;
+  std::vector<double> xyz(3 * n);
+  for (size_t i = 0; i < n; ++i) xyz[3 * i] = 100000.0 + 1e-3 * double(i), xyz[3 * i + 1] = 0.5, xyz[3 * i + 2] = -0.25;
+  const double cam[3] = {100000.0 + 1e-3 * double(n) + 0.01, 0.5, -0.25};
+  std::vector<uint32_t> want(k);
+  for (size_t i = 0; i < k; ++i) want[i] = static_cast<uint32_t>(n - 1 - i);  // nearest first
+  std::vector<uint32_t> got(k);
+  osmi::kernels::select_nearest(xyz.data(), n, 3, cam, k, got.data());
+  EXPECT_EQ(got, want);
+  std::vector<float> rounded(xyz.begin(), xyz.end());  // what a float reader would have selected
+  osmi::kernels::select_nearest(rounded.data(), n, 3, cam, k, got.data());
+  EXPECT_NE(got, want) << "the case must tell the two apart";
+
+  for (bool binary : {false, true}) {
+    std::ostringstream h;
+    h << "ply\nformat " << (binary ? "binary_little_endian" : "ascii") << " 1.0\nelement vertex " << n
+      << "\nproperty double x\nproperty double y\nproperty double z\nproperty float f0\nproperty float f1\nend_header\n";
+    std::string body = h.str();
+    for (size_t i = 0; i < n; ++i) {
+      const float f[2] = {float(i), -float(i)};
+      if (binary) {
+        body.append(reinterpret_cast<const char*>(&xyz[3 * i]), 24);
+        body.append(reinterpret_cast<const char*>(f), 8);
+      } else {
+        std::ostringstream l;
+        l.precision(17);
+        l << xyz[3 * i] << ' ' << xyz[3 * i + 1] << ' ' << xyz[3 * i + 2] << ' ' << f[0] << ' ' << f[1] << "\n";
+        body += l.str();
+      }
+    }
+    const std::string path = ::testing::TempDir() + "/osmi_ply_double_" + std::to_string(binary) + ".ply";
+    std::ofstream(path, std::ios::binary).write(body.data(), static_cast<std::streamsize>(body.size()));
+    PlyNearest near;
+    osmi::Status st = read_ply_nearest(path, cam, k, d, &near);
+    ASSERT_TRUE(st.ok()) << st.message();
+    EXPECT_EQ(near.indices, want) << "binary " << binary;
+    for (size_t i = 0; i < k; ++i) EXPECT_EQ(near.features[i * d], float(want[i])) << "binary " << binary;
+  }
+}
+
 TEST(Ply, RejectsBadClouds) {
   auto err = [](const std::string& text, size_t k = 10, size_t d = 2) {
     std::string path = ::testing::TempDir() + "/osmi_bad.ply";

@@ -233,7 +233,9 @@ Status read_ply_nearest(const std::string& path, const double camera[3], size_t 
     return bad(path, "header declares " + std::to_string(n) + " vertices, more than the " +
                          std::to_string(end - data) + " bytes after the header can hold (truncated?)");
 
-  std::vector<float> xyz(3 * n);
+  // Coordinates as double: exact for every PLY scalar type, so a double cloud's distances are
+  // not those of its float rounding (spec §2 row 5: the smallest Euclidean distance).
+  std::vector<double> xyz(3 * n);
   // Where each vertex's record starts, so the second pass decodes only the selected ones.
   std::vector<const char*> rec(n);
   std::vector<size_t> offs(V.props.size() + 1, 0);  // binary byte offsets within a vertex record
@@ -262,7 +264,7 @@ Status read_ply_nearest(const std::string& path, const double camera[3], size_t 
           for (int a = 0; a < 3; ++a) {
             if (!std::isfinite(vals[a]) || std::fabs(vals[a]) > 3.0e38)
               return bad(path, "vertex " + std::to_string(r) + " has a non-finite coordinate");
-            xyz[3 * r + a] = static_cast<float>(vals[a]);
+            xyz[3 * r + a] = vals[a];
           }
           cur.skip_line();
         } else {
@@ -281,7 +283,7 @@ Status read_ply_nearest(const std::string& path, const double camera[3], size_t 
             double v = read_binary(reinterpret_cast<const unsigned char*>(p + offs[c]), V.props[c].type);
             if (!std::isfinite(v) || std::fabs(v) > 3.0e38)
               return bad(path, "vertex " + std::to_string(r) + " has a non-finite coordinate");
-            xyz[3 * r + a] = static_cast<float>(v);
+            xyz[3 * r + a] = v;
           }
           p += vstride;
           continue;

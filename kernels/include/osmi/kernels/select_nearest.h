@@ -12,5 +12,10 @@ namespace osmi::kernels {
 // computed in double, so ties are exact ties of the float coordinates.
 void select_nearest(const float* xyz, size_t n, size_t stride, const double cam[3], size_t k,
                     uint32_t* out);
+// The same on double coordinates (a PLY that stores x, y, z as double: rounding them to float
+// first would merge or reorder points the spec's exact distance tells apart, e.g. in map frames
+// with coordinates near 1e5 m, where a float's step is 8 mm).
+void select_nearest(const double* xyz, size_t n, size_t stride, const double cam[3], size_t k,
+                    uint32_t* out);
 
 }  // namespace osmi::kernels
