@@ -26,6 +26,13 @@ TEST(Args, RejectsBadInput) {
   EXPECT_THROW(a.integer("--m", 0, 0, 10), ArgError);
   EXPECT_THROW(a.number("--s", 0, -1e300, 1e300), ArgError);
   EXPECT_THROW(a.str("--missing"), ArgError);
+  // Only plain decimals: no leading blank (strtod/strtol skip it), no hex (strtod reads 0x10 as 16).
+  Args b({"--x", "0x10", "--y", " 2", "--z", "0X1p3", "--w", "\t1"}, {"--x", "--y", "--z", "--w"}, {});
+  EXPECT_THROW(b.number("--x", 0, 0, 100), ArgError);
+  EXPECT_THROW(b.integer("--y", 0, 0, 10), ArgError);
+  EXPECT_THROW(b.number("--y", 0, 0, 10), ArgError);
+  EXPECT_THROW(b.number("--z", 0, 0, 100), ArgError);
+  EXPECT_THROW(b.integer("--w", 0, 0, 10), ArgError);
   try {
     a.integer("--m", 0, 0, 10);
   } catch (const ArgError& e) {
@@ -35,6 +42,7 @@ TEST(Args, RejectsBadInput) {
 
 TEST(Args, CameraTriple) {
   EXPECT_EQ(parse_triple("--camera", "1,-2.5,3e1"), (std::vector<double>{1, -2.5, 30}));
-  for (const char* bad : {"1,2", "1,2,3,4", "a,b,c", "1,,3", "", "1,2,nan"})
+  EXPECT_EQ(parse_triple("--camera", "1, -2.5 ,3e1 "), (std::vector<double>{1, -2.5, 30}));  // blanks around numbers
+  for (const char* bad : {"1,2", "1,2,3,4", "a,b,c", "1,,3", "", "1,2,nan", "1, ,3", "0x1,2,3", "1 2,3,4"})
     EXPECT_THROW(parse_triple("--camera", bad), ArgError) << bad;
 }

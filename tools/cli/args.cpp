@@ -1,6 +1,7 @@
 #include "cli/args.h"
 
 #include <cerrno>
+#include <cctype>
 #include <cmath>
 #include <cstdlib>
 #include <sstream>
@@ -8,8 +9,16 @@
 namespace osmi::cli {
 namespace {
 
+// strtod/strtol skip leading white space and strtod reads hex ("0x10" = 16): neither is a plain
+// decimal number, so both are refused rather than silently read.
+bool plain_number_text(const std::string& text) {
+  return !text.empty() && !std::isspace(static_cast<unsigned char>(text[0])) &&
+         text.find_first_of("xX") == std::string::npos;
+}
+
 double parse_double(const std::string& flag, const std::string& text) {
   if (text.empty()) throw ArgError(flag + ": expected a number, got an empty string");
+  if (!plain_number_text(text)) throw ArgError(flag + ": expected a finite decimal number, got '" + text + "'");
   char* end = nullptr;
   errno = 0;
   double v = std::strtod(text.c_str(), &end);
@@ -87,7 +96,7 @@ long Args::integer(const std::string& f, long def, long lo, long hi) const {
   char* end = nullptr;
   errno = 0;
   long v = std::strtol(t.c_str(), &end, 10);
-  if (t.empty() || end != t.c_str() + t.size() || errno == ERANGE)
+  if (!plain_number_text(t) || end != t.c_str() + t.size() || errno == ERANGE)
     throw ArgError(f + ": expected an integer, got '" + t + "'");
   if (v < lo || v > hi)
     throw ArgError(f + ": " + t + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
@@ -100,6 +109,9 @@ std::vector<double> parse_triple(const std::string& flag, const std::string& tex
   while (true) {
     size_t c = text.find(',', p);
     std::string part = text.substr(p, c == std::string::npos ? std::string::npos : c - p);
+    // "1, 2, 3" is a natural way to write a triple: blanks around each number are allowed here.
+    const size_t first = part.find_first_not_of(" \t"), last = part.find_last_not_of(" \t");
+    part = first == std::string::npos ? std::string() : part.substr(first, last - first + 1);
     try {
       out.push_back(parse_double(flag, part));
     } catch (const ArgError&) {
