@@ -7,7 +7,7 @@
 #
 # Installed: the static libraries osmi_runtime and osmi_kernels (targets osmi::runtime and
 # osmi::kernels), their public headers (osmi/*.h, osmi/kernels/*.h), the model schema
-# (share/osmi/osmi_model.fbs) and the tools osmi-convert and osmi. The public headers include
+# (share/osmi/osmi_model.fbs), the tools osmi-convert and osmi, and lib/pkgconfig/osmi.pc. The public headers include
 # neither FlatBuffers nor the generated schema header, so a consumer needs only a C++17
 # compiler and pthreads (plus the CUDA runtime when built with OSMI_CUDA). The package is
 # relocatable: every path in it is relative to the config file (tests/install checks that, and
@@ -40,3 +40,13 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/osmiConfigVersion.c
   COMPATIBILITY SameMinorVersion)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/osmiConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/osmiConfigVersion.cmake
         DESTINATION ${OSMI_INSTALL_CMAKEDIR})
+
+# pkg-config, for a robot's Makefile / Bazel / colcon-without-CMake build. Static libraries, so
+# the dependencies go in Libs itself (the CUDA runtime too, when the build has the CUDA backend).
+file(RELATIVE_PATH OSMI_PC_PREFIX_FROM_PCDIR /p/${CMAKE_INSTALL_LIBDIR}/pkgconfig /p)
+set(OSMI_PC_EXTRA_LIBS "")
+if(OSMI_CUDA)
+  set(OSMI_PC_EXTRA_LIBS " -L${CUDAToolkit_LIBRARY_DIR} -lcudart_static -ldl -lrt")
+endif()
+configure_file(${CMAKE_CURRENT_LIST_DIR}/osmi.pc.in ${CMAKE_CURRENT_BINARY_DIR}/osmi.pc @ONLY)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/osmi.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

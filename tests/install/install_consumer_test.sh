@@ -49,10 +49,25 @@ if cmake -S "$src/tests/install/consumer" -B "$work/consumer_v" "${where[@]}" \
 fi
 grep -q 'not compatible\|Could not find a configuration file\|version' "$work/consumer_v.log" || fail "version refusal without a reason"
 
+# pkg-config (no CMake): the example built from the moved prefix's osmi.pc alone, with the
+# consumer's compiler and flags (natively only: a cross pkg-config setup is the user's sysroot's).
+pcfile=$(find "$prefix" -name osmi.pc -print -quit)
+[ -n "$pcfile" ] || fail "no osmi.pc under $prefix"
+if [ -z "$emu" ]; then
+  pc_flags=$(PKG_CONFIG_PATH=$(dirname "$pcfile") pkg-config --cflags --libs osmi) || fail "pkg-config cannot read osmi.pc"
+  case "$pc_flags" in *"$prefix"*) ;; *) fail "osmi.pc does not resolve to the moved prefix: $pc_flags" ;; esac
+  # shellcheck disable=SC2086  # word splitting of the flag lists is intended
+  ${OSMI_CXX:-c++} ${OSMI_CXXFLAGS:-} "$src/runtime/examples/robot_loop.cpp" -o "$work/robot_loop_pc" $pc_flags \
+    ${OSMI_LDFLAGS:-} >"$work/pkgconfig.log" 2>&1 || { cat "$work/pkgconfig.log" >&2; fail "pkg-config build failed"; }
+fi
+
 # Run: the installed converter, the installed CLI (when built) and the consumer's executable.
 $emu "$prefix/bin/osmi-convert" --weights "$src/tests/data/e2e_tiny/checkpoint.safetensors" -o "$work/tiny.osmi" >/dev/null
 if [ -e "$prefix/bin/osmi" ]; then
   $emu "$prefix/bin/osmi" info --model "$work/tiny.osmi" >"$work/info.txt" || fail "installed osmi info failed"
 fi
 $emu "$work/consumer/robot_loop" "$work/tiny.osmi"
+if [ -z "$emu" ]; then
+  "$work/robot_loop_pc" "$work/tiny.osmi" | grep -q '^frame 2: ' || fail "the pkg-config build does not run"
+fi
 echo "install test: package at $prefix passed"
