@@ -5,6 +5,7 @@
 #include "checkpoint.h"
 #include "darknet_weights.h"
 #include "graph/osmi3d_graph.h"
+#include "graph/weight_spec.h"
 #include "model_writer.h"
 #include "osmi/container_writer.h"
 #include "osmi/format.h"
@@ -48,6 +49,7 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
   // With --weights the checkpoint is always fully checked, even for --plan-only.
   const bool read_weights = !o.weights.empty();
   std::string text_encoder;
+  int darknet_img_convs = 0, darknet_img_convs_total = 0, darknet_seg_convs = 0, darknet_seg_convs_total = 0;
   if (read_weights) {
     st::File file;
     Status s = st::File::open(o.weights, &file);
@@ -67,13 +69,17 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
     if (!o.darknet_seg.empty() && !config.use_seg)
       return Status(StatusCode::kInvalidArgument,
                     "--darknet-seg given but the config has use_seg = false (no sbae.vis_enc_seg)");
+    // A file that ends early is allowed (§7); the summary line says how many convs each covered.
+    const int total = static_cast<int>(graph::darknet_convs(config, "sbae.vis_enc_img").size());
     if (!o.darknet_img.empty()) {
-      Status s = load_darknet_weights(o.darknet_img, config, "sbae.vis_enc_img", &weights, nullptr);
+      Status s = load_darknet_weights(o.darknet_img, config, "sbae.vis_enc_img", &weights, &darknet_img_convs);
       if (!s.ok()) return s;
+      darknet_img_convs_total = total;
     }
     if (!o.darknet_seg.empty()) {
-      Status s = load_darknet_weights(o.darknet_seg, config, "sbae.vis_enc_seg", &weights, nullptr);
+      Status s = load_darknet_weights(o.darknet_seg, config, "sbae.vis_enc_seg", &weights, &darknet_seg_convs);
       if (!s.ok()) return s;
+      darknet_seg_convs_total = total;
     }
   }
 
@@ -98,6 +104,10 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
   sum.text_encoder = text_encoder;
   sum.concurrent_branches = lifetimes.branches;
   sum.winograd_weights = winograd_added;
+  sum.darknet_img_convs = darknet_img_convs;
+  sum.darknet_img_convs_total = darknet_img_convs_total;
+  sum.darknet_seg_convs = darknet_seg_convs;
+  sum.darknet_seg_convs_total = darknet_seg_convs_total;
   for (const graph::Tensor& t : g.tensors)
     if (t.kind == graph::TensorKind::Weight)
       sum.weights_bytes = format::align_up(sum.weights_bytes, format::kDataAlignment) + t.bytes();
@@ -117,6 +127,13 @@ Status convert(const ConvertOptions& o, ConvertSummary* summary) {
   return Status::Ok();
 }
 
+// ", Darknet img 52/58 convs (the rest from the checkpoint)": what a --darknet-* file covered.
+static std::string darknet_note(const char* which, int loaded, int total) {
+  if (total == 0) return "";
+  return std::string(", Darknet ") + which + " " + std::to_string(loaded) + "/" + std::to_string(total) + " convs" +
+         (loaded < total ? " (the rest from the checkpoint)" : "");
+}
+
 std::string summary_line(const ConvertOptions& o, const ConvertSummary& s) {
   char ratio[32];
   std::snprintf(ratio, sizeof(ratio), "%.3f",
@@ -128,7 +145,9 @@ std::string summary_line(const ConvertOptions& o, const ConvertSummary& s) {
          grouped(s.weights_bytes) + " B" +
          (s.concurrent_branches ? ", DarkNets planned to run side by side" : "") +
          (s.winograd_weights ? ", Winograd weights of " + std::to_string(s.winograd_weights) + " convs stored" : "") +
-         (s.text_encoder.empty() ? "" : ", text encoder " + s.text_encoder);
+         (s.text_encoder.empty() ? "" : ", text encoder " + s.text_encoder) +
+         darknet_note("img", s.darknet_img_convs, s.darknet_img_convs_total) +
+         darknet_note("seg", s.darknet_seg_convs, s.darknet_seg_convs_total);
 }
 
 }  // namespace osmi::convert

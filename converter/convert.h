@@ -40,6 +40,9 @@ struct ConvertSummary {
   std::string text_encoder;  // recorded offline text encoder; empty = none
   bool concurrent_branches = false;  // the plan keeps the two DarkNets' buffers apart
   int winograd_weights = 0;  // Conv2d ops given a stored Winograd transform
+  // Convs taken from --darknet-img / --darknet-seg, of how many (total 0: no such file).
+  int darknet_img_convs = 0, darknet_img_convs_total = 0;
+  int darknet_seg_convs = 0, darknet_seg_convs_total = 0;
 };
 
 // Plans the graph's arena and checks the plan with the independent overlap checker.

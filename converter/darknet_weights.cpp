@@ -27,30 +27,26 @@ Status load_darknet_buffer(const unsigned char* data, size_t size, const std::st
     return Status(StatusCode::kInvalidArgument, label + ": " + m);
   };
   if (size < 12) return bad("too short for a Darknet header (" + std::to_string(size) + " bytes)");
-  const int32_t major = read_i32(data), minor = read_i32(data + 4), revision = read_i32(data + 8);
-  if (major < 0 || minor < 0 || revision < 0 || major >= 1000 || minor >= 1000)
-    return bad("unknown Darknet weights version " + std::to_string(major) + "." +
-               std::to_string(minor) + "." + std::to_string(revision));
-  const size_t header = (major * 10 + minor) >= 2 ? 20 : 16;  // seen: int64 or int32
+  // Spec §7, darknet's own rule (parser.c load_weights_upto), for every version triple: `seen`
+  // is int64 for (major·10 + minor) >= 2 with major, minor < 1000, else int32. Computed in 64 bits
+  // so that no header value overflows.
+  const int64_t major = read_i32(data), minor = read_i32(data + 4);
+  const size_t header = (major * 10 + minor) >= 2 && major < 1000 && minor < 1000 ? 20 : 16;
   if (size < header) return bad("too short for a Darknet header (" + std::to_string(size) + " bytes)");
   const size_t available = (size - header) / sizeof(float);
   const unsigned char* body = data + header;
 
   const std::vector<graph::ConvModuleSpec> convs = graph::darknet_convs(config, encoder);
-  const int backbone = graph::darknet_backbone_conv_count(config);
   size_t pos = 0;  // in floats
   int loaded = 0;
   for (const graph::ConvModuleSpec& m : convs) {
     const size_t co = static_cast<size_t>(m.cout);
     const size_t need = 4 * co + co * m.cin * m.k * m.k;
-    if (pos + need > available) {
-      if (loaded < backbone)
-        return bad("ends inside conv " + std::to_string(loaded) + " (" + m.path + ") of the " +
-                   std::to_string(backbone) + " backbone convs: needs " +
-                   std::to_string(header + 4 * (pos + need)) + " bytes, file has " +
-                   std::to_string(size));
-      break;  // head convs the file does not cover keep the checkpoint's values
-    }
+    // Spec §7: "if the file ends early, the remaining convs keep their init" (the checkpoint's
+    // values here). A conv the file covers only in part is one of them: darknet would read its
+    // first floats and leave the rest, which makes no BN/conv pair anyone trained.
+    // convert.cpp reports how many convs each file covered.
+    if (pos + need > available) break;
     std::vector<float> v(need);
     std::memcpy(v.data(), body + pos * sizeof(float), need * sizeof(float));
     for (size_t i = 0; i < need; ++i)

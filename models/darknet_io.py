@@ -8,13 +8,12 @@
 The layout is the one `osmi-convert --darknet-img/--darknet-seg` reads (converter/darknet_weights.cpp)
 and the one darknet and OpenCV's `readNetFromDarknet` read:
 * header: int32 major, minor, revision; then `seen` as int64 if (major*10 + minor) >= 2 and
-  major < 1000 and minor < 1000, else int32 (darknet's rule; a major or minor outside 0..999 or a
-  negative revision is an unknown version here, as in the C++ loader);
+  major < 1000 and minor < 1000, else int32 (darknet's rule, applied to every version triple);
 * body: little-endian float32 to EOF; per conv, in the §7 walk order (darknet.0 .. darknet.13,
   module_list.{b}.0 then .{b}.1): bn.bias, bn.weight, bn.running_mean, bn.running_var (Cout each),
   then conv.weight [Cout][Cin][kh][kw];
-* a file that ends before the backbone convs (modules 0..10) are complete is an error; later convs the
-  file does not fully cover keep their values; trailing floats are ignored.
+* a file that ends early covers the convs it holds in full; the conv it ends inside and all later
+  ones keep their values (§7: "the remaining convs keep their init"); trailing floats are ignored.
 """
 from __future__ import annotations
 
@@ -93,9 +92,8 @@ def parse_header(data: bytes, label: str) -> Tuple[Tuple[int, int, int], int]:
     if len(data) < 12:
         raise DarknetError(f"{label}: too short for a Darknet header ({len(data)} bytes)")
     major, minor, revision = struct.unpack_from("<iii", data, 0)
-    if not (0 <= major < 1000 and 0 <= minor < 1000 and revision >= 0):
-        raise DarknetError(f"{label}: unknown Darknet weights version {major}.{minor}.{revision}")
-    size = 20 if (major * 10 + minor) >= 2 else 16
+    # §7: darknet's rule for every version triple (int64 `seen` only for these versions).
+    size = 20 if (major * 10 + minor) >= 2 and major < 1000 and minor < 1000 else 16
     if len(data) < size:
         raise DarknetError(f"{label}: too short for a Darknet header ({len(data)} bytes)")
     return (major, minor, revision), size
@@ -108,16 +106,12 @@ def read_weights(path: str, cfg: Config, encoder: str = "sbae.vis_enc_img") -> D
     _, hsize = parse_header(data, path)
     body = np.frombuffer(data, dtype="<f4", count=(len(data) - hsize) // 4, offset=hsize)
     specs = conv_specs(cfg, encoder)
-    backbone = backbone_conv_count(cfg)
     out: Dict[str, np.ndarray] = {}
     pos = 0
     for i, c in enumerate(specs):
         need = conv_floats(c)
         if pos + need > body.size:
-            if i < backbone:
-                raise DarknetError(f"{path}: ends inside conv {i} ({c.path}) of the {backbone} backbone convs: "
-                                   f"needs {hsize + 4 * (pos + need)} bytes, file has {len(data)}")
-            break
+            break  # §7: the file ended early; this conv and the rest keep their init
         v = body[pos:pos + need]
         if not np.all(np.isfinite(v)):
             raise DarknetError(f"{path}: non-finite value in conv {i} ({c.path})")

@@ -1,5 +1,5 @@
 // Darknet .weights loading (spec §7), on files the test writes: header version rule, walk order,
-// per-conv field order, short files, unknown versions, trailing floats.
+// per-conv field order, short files (the rest keep the checkpoint's values), trailing floats.
 #include <gtest/gtest.h>
 
 #include <cstring>
@@ -102,30 +102,49 @@ TEST_F(DarknetTest, BackboneOnlyFileKeepsHeadConvs) {
     EXPECT_EQ(weights_.at(convs_[i].path + ".bn.bias").front(), -7.f) << convs_[i].path;
 }
 
-TEST_F(DarknetTest, ShortFileIsAnError) {
+// Spec §7: "if the file ends early, the remaining convs keep their init": the convs the file holds
+// in full load, the one it ends inside (here inside the backbone) and all later ones keep the
+// checkpoint's values (-7 in this fixture).
+TEST_F(DarknetTest, ShortFileLoadsTheConvsItCoversAndKeepsTheRest) {
   const int backbone = graph::darknet_backbone_conv_count(c_);
   std::vector<unsigned char> f = header(0, 2, 0, true);
   std::vector<unsigned char> b = body(convs_, backbone - 1, 3);
   f.insert(f.end(), b.begin(), b.end());
-  Status s = load(f, nullptr);
-  ASSERT_FALSE(s.ok());
-  EXPECT_EQ(s.message().rfind("d.weights: ends inside conv " + std::to_string(backbone - 1) + " (" +
-                                  convs_[backbone - 1].path + ") of the " +
-                                  std::to_string(backbone) + " backbone convs",
-                              0),
-            0u)
-      << s.message();
-  EXPECT_FALSE(load(header(0, 2, 0, true), nullptr).ok());
+  int loaded = -1;
+  ASSERT_TRUE(load(f, &loaded).ok());
+  EXPECT_EQ(loaded, backbone - 1);
+  EXPECT_NE(weights_.at(convs_[backbone - 2].path + ".conv.weight").front(), -7.f);
+  for (size_t i = backbone - 1; i < convs_.size(); ++i) {
+    EXPECT_EQ(weights_.at(convs_[i].path + ".bn.bias").front(), -7.f) << convs_[i].path;
+    EXPECT_EQ(weights_.at(convs_[i].path + ".conv.weight").front(), -7.f) << convs_[i].path;
+  }
+  ASSERT_TRUE(load(header(0, 2, 0, true), &loaded).ok());  // a bare header covers nothing
+  EXPECT_EQ(loaded, 0);
   EXPECT_EQ(load({1, 2, 3}, nullptr).message(), "d.weights: too short for a Darknet header (3 bytes)");
+  std::vector<unsigned char> cut = header(0, 2, 0, true);
+  cut.resize(18);  // the version says int64 `seen`, the file ends inside it
+  EXPECT_EQ(load(cut, nullptr).message(), "d.weights: too short for a Darknet header (18 bytes)");
 }
 
-TEST_F(DarknetTest, UnknownVersionIsAnError) {
-  std::vector<unsigned char> f = header(1000, 2, 0, true);
+// Spec §7: darknet's rule for every version triple, none refused: `seen` is int64 only for
+// (major·10 + minor) >= 2 with major, minor < 1000 (1000.2.0, 0.1000.0, negative or huge fields: int32).
+TEST_F(DarknetTest, SeenWidthFollowsDarknetsRuleForEveryVersion) {
   const std::vector<unsigned char> b = body(convs_, convs_.size(), 0);
-  f.insert(f.end(), b.begin(), b.end());
-  EXPECT_EQ(load(f, nullptr).message(), "d.weights: unknown Darknet weights version 1000.2.0");
-  std::memcpy(f.data() + 4, "\xff\xff\xff\xff", 4);
-  EXPECT_FALSE(load(f, nullptr).ok());
+  // conv 0's bn.bias (0, 0.5, 1, ...): a `seen` read 4 bytes too wide or narrow shifts it by one.
+  std::vector<float> want(convs_[0].cout);
+  std::memcpy(want.data(), b.data(), 4 * want.size());
+  const std::vector<std::tuple<int32_t, int32_t, bool>> versions = {
+      {0, 2, true},   {0, 1, false},  {1000, 2, false}, {0, 1000, false},
+      {999, 999, true}, {-1, 5, false}, {2147483647, 2147483647, false}, {0, -3, false}};
+  for (const auto& [major, minor, seen64] : versions) {
+    std::vector<unsigned char> f = header(major, minor, 0, seen64);
+    f.insert(f.end(), b.begin(), b.end());
+    int loaded = 0;
+    Status s = load(f, &loaded);
+    ASSERT_TRUE(s.ok()) << major << "." << minor << ": " << s.message();
+    EXPECT_EQ(loaded, static_cast<int>(convs_.size())) << major << "." << minor;
+    EXPECT_EQ(weights_.at(convs_[0].path + ".bn.bias"), want) << major << "." << minor;
+  }
 }
 
 TEST_F(DarknetTest, NonFiniteValueIsAnError) {

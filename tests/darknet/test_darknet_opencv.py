@@ -6,8 +6,9 @@ sets DarkNet-53's block counts 1/2/8/8/4 so the file holds all 52 backbone convs
   * a Darknet .cfg of DarkNet-53 modules 0..10 (the 52 backbone convs: conv + batch_normalize=1 +
     leaky, [shortcut] from=-3 after each residual pair) and a .weights file holding those 52 convs with
     random (BN-calibrated, models/make_checkpoint.py) values, header 0.2.0 with a 64-bit `seen`;
-  * the same body behind a 0.1.0 header (32-bit `seen`), a file one float short of the 52 convs, and
-    a file with an unknown version;
+  * the same body behind a 0.1.0 header (32-bit `seen`) and a 1000.2.0 one (also 32-bit by darknet's
+    rule), and a file one float short of the 52 convs (§7: the convs it covers load, the rest keep the
+    checkpoint's values);
   * a random checkpoint (another seed) and random inputs of every §2 shape.
 Then it checks:
   (i)  OpenCV (cv::dnn::readNetFromDarknet, tests/darknet/opencv_darknet_features.cpp) vs the PyTorch
@@ -37,7 +38,6 @@ import atexit
 import json
 import os
 import shutil
-import struct
 import subprocess
 import sys
 import tempfile
@@ -102,8 +102,6 @@ with open(P("new.weights"), "rb") as fh:
     full = fh.read()
 with open(P("short.weights"), "wb") as fh:
     fh.write(full[:-4])  # one float short of conv backbone-1
-with open(P("badver.weights"), "wb") as fh:
-    fh.write(struct.pack("<i", 1000) + full[4:])
 taps = darknet_io.write_cfg(P("backbone.cfg"), cfg)
 if cfg.blocks == [1, 2, 8, 8, 4]:  # DarkNet-53 depth: 52 convs, V1/V2/last = darknet layers 36/61/74
     check(backbone == 52 and (taps[6], taps[8], taps[10]) == (36, 61, 74),
@@ -204,19 +202,41 @@ v_new = osmi_vertices(P("m_img.osmi"), P("mask_x.png"))
 v_old = osmi_vertices(P("m_old.osmi"), P("mask_x.png"))
 check(np.array_equal(v_new, v_old), f"{config_name}: osmi with the 0.1.0 (int32 seen) file == with the 0.2.0 file")
 
-# (iii) clean one-line errors ---------------------------------------------------------------------------
-for fname, what in (("short.weights", f"ends inside conv {backbone - 1} "), ("badver.weights",
-                                                                            "unknown Darknet weights version 1000.2.0")):
-    p = run(convert, "--weights", P("ck.safetensors"), "--darknet-img", P(fname), "-o", P("bad.osmi"), expect_ok=False)
-    err = p.stderr.strip()
-    check(p.returncode != 0 and "\n" not in err and what in err and fname in err,
-          f"{config_name}: osmi-convert on {fname}: rc {p.returncode}, one line naming the file and '{what.strip()}': {err!r}")
-    try:
-        darknet_io.read_weights(P(fname), cfg)
-        py_err = ""
-    except darknet_io.DarknetError as exc:
-        py_err = str(exc)
-    check(what in py_err, f"{config_name}: darknet_io on {fname} raises '{what.strip()}'")
+# (iii) §7's edge rules ------------------------------------------------------------------------------------
+# A file that ends early: the convs it holds in full are loaded, the one it ends inside and the rest keep
+# the checkpoint's values ("the remaining convs keep their init"), in osmi-convert as in darknet_io.
+p = run(convert, "--weights", P("ck.safetensors"), "--darknet-img", P("short.weights"), "-o", P("m_short.osmi"))
+n_total = len(darknet_io.conv_specs(cfg))
+check(f"Darknet img {backbone - 1}/{n_total} convs (the rest from the checkpoint)" in p.stdout,
+      f"{config_name}: osmi-convert on short.weights says it covered {backbone - 1}/{n_total} convs: {p.stdout.strip()!r}")
+_, m_short = load_checkpoint(P("ck.safetensors"), cfg)
+n_short = darknet_io.load_weights(m_short, P("short.weights"), "sbae.vis_enc_img")
+check(n_short == backbone - 1, f"{config_name}: darknet_io loads {n_short} convs of short.weights (= {backbone - 1})")
+last = darknet_io.conv_specs(cfg)[backbone - 1].path + ".conv.weight"
+check(torch.equal(m_short.state_dict()[last], load_checkpoint(P("ck.safetensors"), cfg)[1].state_dict()[last]),
+      f"{config_name}: the conv short.weights ends inside keeps the checkpoint's values")
+got = osmi_vertices(P("m_short.osmi"), P("mask_short.png"))
+want, _ = torch_forward(m_short)
+err = float(np.abs(got - want).max())
+check(err <= 1e-4, f"{config_name}: osmi vs PyTorch with short.weights: max|Δ| = {err:.2e} <= 1e-4")
+check(float(np.abs(got - v_new).max()) > 0, f"{config_name}: short.weights differs from the full file in the output")
+
+# Version 1000.2.0: darknet's rule reads `seen` as int32 (major >= 1000), so a file written by that rule
+# gives the same model as the 0.2.0 file.
+darknet_io.write_weights(P("v1000.weights"), dn_state, cfg, n_convs=backbone, version=(1000, 2, 0), seen=7)
+check(os.path.getsize(P("v1000.weights")) == size - 4, f"{config_name}: the 1000.2.0 file has a 16-byte header")
+run(convert, "--weights", P("ck.safetensors"), "--darknet-img", P("v1000.weights"), "-o", P("m_v1000.osmi"))
+check(np.array_equal(osmi_vertices(P("m_v1000.osmi"), P("mask_x.png")), v_new),
+      f"{config_name}: osmi with the 1000.2.0 (int32 seen) file == with the 0.2.0 file")
+
+# Clean one-line errors.
+with open(P("header_only.weights"), "wb") as fh:
+    fh.write(full[:10])
+p = run(convert, "--weights", P("ck.safetensors"), "--darknet-img", P("header_only.weights"), "-o", P("bad.osmi"),
+        expect_ok=False)
+err = p.stderr.strip()
+check(p.returncode != 0 and "\n" not in err and "too short for a Darknet header" in err and "header_only.weights" in err,
+      f"{config_name}: osmi-convert on a 10-byte file: rc {p.returncode}, one line: {err!r}")
 
 print(f"{len(failures)} failed" if failures else "all checks passed")
 sys.exit(1 if failures else 0)
