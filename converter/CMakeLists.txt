@@ -5,6 +5,8 @@ target_include_directories(osmi_safetensors PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 # Only status.h is needed from the runtime (header-only), so the reader builds on its own.
 target_include_directories(osmi_safetensors PUBLIC ${PROJECT_SOURCE_DIR}/runtime/include)
 target_link_libraries(osmi_safetensors PRIVATE nlohmann_json::nlohmann_json)
+# graph/json_strict.h (header-only strict JSON, shared with the config parser).
+target_include_directories(osmi_safetensors PRIVATE ${PROJECT_SOURCE_DIR}/models)
 # ---- converter engineer: targets below ----
 
 # osmi-convert: checkpoint checks, Darknet loader, memory planner and .osmi writer, as a library

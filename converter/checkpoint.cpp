@@ -30,8 +30,22 @@ std::string join(const std::vector<std::string>& parts) {
 
 Status resolve_config(const st::File& file, const std::string& config_path,
                       graph::ModelConfig* out) {
-  if (!config_path.empty()) return graph::load_config_file(config_path, out);
   auto it = file.metadata().find("config");
+  if (!config_path.empty()) {
+    // Both sources: they must agree. Letting --config win would silently drop what the
+    // checkpoint declares, e.g. a SeqTR-style pixel_scale = 1.0 that §3 says must be honoured.
+    Status s = graph::load_config_file(config_path, out);
+    if (!s.ok() || it == file.metadata().end()) return s;
+    graph::ModelConfig embedded;
+    s = graph::parse_config(it->second, &embedded);
+    if (!s.ok()) return Status(s.code(), "checkpoint __metadata__ " + s.message() + " (and --config was given)");
+    const std::string diff = graph::config_difference(*out, embedded);
+    if (!diff.empty())
+      return Status(StatusCode::kInvalidArgument, "--config " + config_path +
+                    " disagrees with the checkpoint's __metadata__ config: " + diff +
+                    " (give one of them, or make them equal)");
+    return Status::Ok();
+  }
   if (it == file.metadata().end())
     return Status(StatusCode::kInvalidArgument,
                   "no model config: the checkpoint has no __metadata__[\"config\"] and no "
@@ -65,8 +79,12 @@ Status read_checkpoint(const st::File& file, const graph::ModelConfig& config,
   for (const auto& [name, view] : file.tensors()) {
     auto it = by_name.find(name);
     if (it == by_name.end()) {
+      // Spec §6.3: unknown keys are rejected "except *.num_batches_tracked, which is optional".
+      // On a ConvModule's BN it must be §6.1's int64 scalar; elsewhere it is ignored whatever it is.
+      static const std::string kNbt = ".num_batches_tracked";
+      const bool nbt = name.size() > kNbt.size() && name.compare(name.size() - kNbt.size(), kNbt.size(), kNbt) == 0;
       if (!graph::is_optional_key(config, name)) {
-        unexpected.push_back("unexpected " + name);
+        if (!nbt) unexpected.push_back("unexpected " + name);
       } else if (view.dtype != st::DType::I64 || view.numel() != 1 || view.shape.size() > 1) {
         mismatched.push_back(name + " has dtype " + st::dtype_name(view.dtype) + " shape " +
                              shape_str(view.shape) + ", expected an I64 scalar");

@@ -10,8 +10,9 @@
 
 namespace osmi::convert {
 
-// Config from `config_path` when non-empty (it wins over the metadata), else from
-// __metadata__["config"]; neither is an error.
+// Config from `config_path` and/or __metadata__["config"] (spec §15: either source); when both
+// are given they must parse to the same config (else an error naming the first differing field);
+// neither is an error.
 Status resolve_config(const st::File& file, const std::string& config_path,
                       graph::ModelConfig* out);
 

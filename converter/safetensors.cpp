@@ -11,6 +11,8 @@
 #include <limits>
 #include <nlohmann/json.hpp>
 
+#include "graph/json_strict.h"
+
 namespace osmi::st {
 namespace {
 
@@ -127,8 +129,10 @@ Status File::from_buffer(const unsigned char* data, size_t size, const std::stri
                           std::to_string(size) + "-byte file (truncated?)");
   if (n > kMaxHeaderBytes) return bad(label, "header length " + std::to_string(n) + " is implausibly large");
   if (n < 2) return bad(label, "header length " + std::to_string(n) + " is too small for a JSON object");
-  json header = json::parse(data + 8, data + 8 + n, nullptr, /*allow_exceptions=*/false);
-  if (header.is_discarded()) return bad(label, "header is not valid JSON");
+  std::string why;
+  const char* text = reinterpret_cast<const char*>(data + 8);
+  json header = graph::parse_json_strict(text, text + n, &why);
+  if (header.is_discarded()) return bad(label, "header " + why);
   if (!header.is_object()) return bad(label, "header is not a JSON object");
 
   const unsigned char* body = data + 8 + n;

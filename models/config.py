@@ -160,12 +160,23 @@ def _check_type(name, value, type_name):
     raise AssertionError(f"unhandled config field type {t}")
 
 
+def _unique_keys(pairs):
+    """json object_pairs_hook: a key given twice is an error, not its last value (as in the C++
+    parser, models/graph/json_strict.h)."""
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise ConfigError(f"config: JSON has the key '{k}' twice in one object")
+        out[k] = v
+    return out
+
+
 def load_config(spec: str) -> Config:
     """`spec` is a built-in name (paper, demo, tiny) or a path to a JSON file."""
     path = os.path.join(CONFIG_DIR, spec + ".json") if spec in ("paper", "demo", "tiny") else spec
     try:
         with open(path, "r", encoding="utf-8") as fh:
-            raw = json.load(fh)
+            raw = json.load(fh, object_pairs_hook=_unique_keys)
     except OSError as exc:
         raise ConfigError(f"config: cannot read '{path}': {exc.strerror}") from None
     except json.JSONDecodeError as exc:
@@ -175,7 +186,7 @@ def load_config(spec: str) -> Config:
 
 def config_from_json(text: str) -> Config:
     try:
-        raw = json.loads(text)
+        raw = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise ConfigError(f"config: metadata is not valid JSON: {exc.msg}") from None
     return Config.from_dict(raw)

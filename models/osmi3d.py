@@ -358,7 +358,8 @@ def load_checkpoint(path: str, cfg: Optional[Config] = None):
         cfg = config_from_json(metadata["config"])
     model = OSMI3D(cfg, device="meta").to_empty(device="cpu").eval()
     expected = model.state_dict()
-    unknown = sorted(set(tensors) - set(expected))
+    # §6.3: unknown keys are rejected, except `*.num_batches_tracked` (optional, ignored).
+    unknown = sorted(k for k in set(tensors) - set(expected) if not k.endswith(".num_batches_tracked"))
     if unknown:
         raise ValueError(f"checkpoint {path}: unexpected tensor '{unknown[0]}' ({len(unknown)} unexpected)")
     missing = sorted(k for k in expected if k not in tensors and not k.endswith("num_batches_tracked"))

@@ -99,6 +99,19 @@ def save_file(tensors: Dict[str, torch.Tensor], path: str, metadata: Optional[Di
     write_streaming(path, specs, lambda n: as_torch[n], metadata)
 
 
+def _unique_keys(path: str):
+    """json object_pairs_hook: a key given twice (a tensor listed twice) is an error, not its last
+    entry, as in the C++ reader (models/graph/json_strict.h)."""
+    def hook(pairs):
+        out = {}
+        for k, v in pairs:
+            if k in out:
+                raise SafetensorsError(f"safetensors: {path}: header has the key '{k}' twice in one object")
+            out[k] = v
+        return out
+    return hook
+
+
 def read_header(path: str) -> Tuple[Dict[str, dict], Dict[str, str], int, int]:
     """Validate the header; returns (entries, metadata, data_start, data_len)."""
     try:
@@ -114,7 +127,7 @@ def read_header(path: str) -> Tuple[Dict[str, dict], Dict[str, str], int, int]:
     except OSError as exc:
         raise SafetensorsError(f"safetensors: {path}: {exc.strerror}") from None
     try:
-        header = json.loads(blob.decode("utf-8"))
+        header = json.loads(blob.decode("utf-8"), object_pairs_hook=_unique_keys(path))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise SafetensorsError(f"safetensors: {path}: header is not valid UTF-8 JSON ({exc})") from None
     if not isinstance(header, dict):

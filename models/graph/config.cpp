@@ -7,6 +7,8 @@
 #include <variant>
 #include <vector>
 
+#include "graph/json_strict.h"
+
 namespace osmi::graph {
 namespace {
 
@@ -65,6 +67,10 @@ constexpr int64_t kMaxDim = 1 << 16;
 
 Status read_int(const json& v, const std::string& name, int* out) {
   if (!v.is_number_integer()) return bad("field '" + name + "' must be an integer");
+  // Above INT64_MAX nlohmann stores an unsigned value, which get<int64_t> would wrap negative.
+  if (v.is_number_unsigned() && v.get<uint64_t>() > uint64_t(kMaxDim))
+    return bad("field '" + name + "' = " + std::to_string(v.get<uint64_t>()) + ", expected <= " +
+               std::to_string(kMaxDim));
   const int64_t x = v.get<int64_t>();
   if (x <= 0) return bad("field '" + name + "' = " + std::to_string(x) + ", expected > 0");
   if (x > kMaxDim)
@@ -137,8 +143,9 @@ Status validate_config(const ModelConfig& c) {
 }
 
 Status parse_config(std::string_view json_text, ModelConfig* out) {
-  json j = json::parse(json_text.begin(), json_text.end(), nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded()) return bad("not valid JSON");
+  std::string why;
+  json j = parse_json_strict(json_text.data(), json_text.data() + json_text.size(), &why);
+  if (j.is_discarded()) return bad(why == "is not valid JSON" ? "not valid JSON" : "JSON " + why);
   if (!j.is_object()) return bad("top level must be a JSON object");
   for (auto it = j.begin(); it != j.end(); ++it) {
     bool known = false;
@@ -180,6 +187,13 @@ std::string config_to_json(const ModelConfig& c) {
     else j[f.name] = c.*std::get<std::array<int, 5> ModelConfig::*>(f.member);
   }
   return j.dump();
+}
+
+std::string config_difference(const ModelConfig& a, const ModelConfig& b) {
+  const json ja = json::parse(config_to_json(a)), jb = json::parse(config_to_json(b));
+  for (const Field& f : fields())
+    if (ja[f.name] != jb[f.name]) return std::string(f.name) + " = " + ja[f.name].dump() + " vs " + jb[f.name].dump();
+  return "";
 }
 
 }  // namespace osmi::graph

@@ -47,5 +47,7 @@ Status load_config_file(const std::string& path, ModelConfig* out);
 Status validate_config(const ModelConfig& c);
 // Canonical JSON with every field (round-trips through parse_config).
 std::string config_to_json(const ModelConfig& c);
+// The first field (in §15 order) whose values differ, as "H = 64 vs 128"; empty when a == b.
+std::string config_difference(const ModelConfig& a, const ModelConfig& b);
 
 }  // namespace osmi::graph

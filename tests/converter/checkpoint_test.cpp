@@ -53,6 +53,21 @@ TEST_F(CheckpointTest, NumBatchesTrackedIsOptional) {
   EXPECT_TRUE(s.ok()) << s.message();
 }
 
+// §6.3: "rejects unknown keys, except *.num_batches_tracked": such a key off the ConvModule BN
+// paths is ignored (whatever its dtype), while any other unknown key is still refused.
+TEST_F(CheckpointTest, NumBatchesTrackedAnywhereIsIgnoredOtherUnknownKeysAreNot) {
+  st::TensorOut nbt;
+  nbt.dtype = st::DType::I64;
+  nbt.bytes.assign(8, 0);
+  tensors_["otvp.input_proj.gn.num_batches_tracked"] = nbt;
+  tensors_["num_tracker.num_batches_tracked"] = st::make_f32({2}, {1.f, 2.f});
+  Status s = check();
+  EXPECT_TRUE(s.ok()) << s.message();
+  tensors_["otvp.input_proj.gn.num_batches"] = nbt;
+  s = check();
+  EXPECT_EQ(s.message(), "checkpoint: unexpected otvp.input_proj.gn.num_batches");
+}
+
 TEST_F(CheckpointTest, ValuesAreCopiedExactly) {
   ASSERT_TRUE(check().ok());
   const st::TensorOut& src = tensors_.at("sbae.lang_proj.bias");
@@ -133,11 +148,27 @@ TEST_F(CheckpointTest, ConfigSources) {
   // --config alone works.
   s = check(false, testing::repo_path("models/configs/tiny.json"));
   EXPECT_TRUE(s.ok()) << s.message();
-  // --config wins over the metadata: the demo config does not fit these tiny tensors.
+  // Both, equal: fine.
+  s = check(true, testing::repo_path("models/configs/tiny.json"));
+  EXPECT_TRUE(s.ok()) << s.message();
+  // Both, different: refused, naming the first field that differs (not --config silently winning).
   s = check(true, testing::repo_path("models/configs/demo.json"));
-  ASSERT_FALSE(s.ok());
-  EXPECT_NE(s.message().find("sbae.lang_proj.weight has shape [64,48], expected [256,192]"),
-            std::string::npos);
+  EXPECT_EQ(s.message(), "--config " + testing::repo_path("models/configs/demo.json") +
+                             " disagrees with the checkpoint's __metadata__ config: H = 128 vs 64 (give one of "
+                             "them, or make them equal)");
+  // Both, differing only in an optional field the checkpoint declares (§3's pixel_scale = 1.0).
+  graph::ModelConfig scaled = config_;
+  scaled.pixel_scale = 1.0;
+  const std::string path = dir_ + "/scaled.safetensors";
+  ASSERT_TRUE(st::write_file(path, tensors_, {{"config", graph::config_to_json(scaled)}}).ok());
+  st::File f;
+  ASSERT_TRUE(st::File::open(path, &f).ok());
+  ModelConfig c;
+  s = resolve_config(f, testing::repo_path("models/configs/tiny.json"), &c);
+  EXPECT_NE(s.message().find("disagrees with the checkpoint's __metadata__ config: pixel_scale = "), std::string::npos)
+      << s.message();
+  EXPECT_TRUE(resolve_config(f, "", &c).ok());
+  EXPECT_EQ(c.pixel_scale, 1.0);
 }
 
 TEST_F(CheckpointTest, BadMetadataConfigIsNamed) {
@@ -172,6 +203,44 @@ TEST_F(CheckpointTest, TruncatedAndBadHeaderFilesAreCleanErrors) {
   s = open_bytes(huge_header);
   EXPECT_FALSE(s.ok());
   EXPECT_FALSE(open_bytes(std::vector<char>(5, 0)).ok());
+}
+
+// The header JSON is read strictly (graph/json_strict.h): a NUL byte (after which nlohmann would
+// stop reading), a byte-order mark and a key given twice (a tensor listed twice: the last entry
+// would win silently) are refused, naming the problem; space padding stays allowed (§6.3).
+TEST_F(CheckpointTest, HeaderJsonIsReadStrictly) {
+  auto file_with_header = [&](const std::string& header, const std::string& body) {
+    std::vector<unsigned char> b(8);
+    const uint64_t n = header.size();
+    std::memcpy(b.data(), &n, 8);
+    b.insert(b.end(), header.begin(), header.end());
+    b.insert(b.end(), body.begin(), body.end());
+    return b;
+  };
+  const std::string t = R"("t": {"dtype": "F32", "shape": [2], "data_offsets": [0, 8]})";
+  const std::string body(8, '\0');
+  struct Case {
+    std::string header, want;
+  };
+  const std::vector<Case> cases = {
+      {"{" + t + "}", ""},
+      {"{" + t + "}    ", ""},
+      {"{" + t + "}" + std::string(1, '\0') + "junk", "h: header has a NUL byte at offset "},
+      {"\xEF\xBB\xBF{" + t + "}", "h: header starts with a UTF-8 byte-order mark"},
+      {"{" + t + ", " + t + "}", "h: header has the key 't' twice in one object"},
+      {R"({"__metadata__": {"config": "a", "config": "b"}, )" + t + "}", "h: header has the key 'config' twice in one object"},
+      {"{" + t + ", ", "h: header is not valid JSON"},
+  };
+  for (const Case& c : cases) {
+    const std::vector<unsigned char> b = file_with_header(c.header, body);
+    st::File f;
+    Status s = st::File::from_buffer(b.data(), b.size(), "h", &f);
+    if (c.want.empty()) {
+      EXPECT_TRUE(s.ok()) << c.header << ": " << s.message();
+    } else {
+      EXPECT_EQ(s.message().rfind(c.want, 0), 0u) << c.header << ": " << s.message();
+    }
+  }
 }
 
 }  // namespace

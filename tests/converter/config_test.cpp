@@ -101,6 +101,22 @@ TEST(Config, WrongTypesAreNamed) {
   EXPECT_EQ(parse_config("{\"H\": ", &c).message(), "config: not valid JSON");
 }
 
+// Strict JSON (graph/json_strict.h): a field given twice would otherwise be its last value, a NUL
+// would end the text early and hide what follows; a huge integer is named as written.
+TEST(Config, DuplicateFieldsNulBytesAndHugeIntegersAreRejected) {
+  const std::string good = paper_json().dump();
+  ModelConfig c;
+  ASSERT_TRUE(parse_config(good, &c).ok());
+  std::string dup = good;
+  dup.insert(dup.size() - 1, ", \"H\": 96");
+  EXPECT_EQ(parse_config(dup, &c).message(), "config: JSON has the key 'H' twice in one object");
+  EXPECT_EQ(parse_config(good + std::string(1, '\0') + " trailing junk", &c).message().rfind("config: JSON has a NUL byte at offset ", 0), 0u);
+  EXPECT_EQ(parse_config("\xEF\xBB\xBF" + good, &c).message(), "config: JSON starts with a UTF-8 byte-order mark");
+  json j = paper_json();
+  j["H"] = 18446744073709551615ull;
+  EXPECT_EQ(error_of(j), "config: field 'H' = 18446744073709551615, expected <= " + std::to_string(1 << 16));
+}
+
 TEST(Config, NonPositiveValuesAreRejected) {
   json j = paper_json();
   j["n_crs"] = 0;

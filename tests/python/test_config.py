@@ -73,6 +73,10 @@ class ConfigTest(unittest.TestCase):
         self.check_rejects("'n_enc' must be an integer", n_enc=True)
         self.check_rejects("'blocks' must be a list", blocks="1,2")
 
+    def test_duplicate_fields_are_rejected(self):
+        with self.assertRaisesRegex(ConfigError, "the key 'H' twice"):
+            config_from_json('{"H": 64, "H": 96}')
+
     def test_load_errors_are_one_line(self):
         with tempfile.TemporaryDirectory() as tmp:
             bad = os.path.join(tmp, "bad.json")

@@ -140,6 +140,14 @@ class RejectionTest(unittest.TestCase):
                      "tensors cover 4")
         self.rejects(self.with_header({"__metadata__": {"config": 3}}, b""), "__metadata__")
 
+    def test_duplicate_keys_nul_and_bom(self):
+        t = '"x": {"dtype": "F32", "shape": [1], "data_offsets": [0, 4]}'
+        for blob, pattern in (("{" + t + ", " + t + "}", "header has the key 'x' twice"),
+                              ("{" + t + "}\0junk", "not valid UTF-8 JSON"),
+                              ("\ufeff{" + t + "}", "not valid UTF-8 JSON")):
+            raw = blob.encode()
+            self.rejects(self.write(struct.pack("<Q", len(raw)) + raw + b"\0" * 4), pattern)
+
     def test_missing_file(self):
         self.rejects(os.path.join(self.tmp.name, "nope.safetensors"), "No such file")
 
