@@ -14,6 +14,8 @@ import os
 from dataclasses import dataclass, field
 from typing import List
 
+from json_strict import unique_keys
+
 CONFIG_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")
 
 
@@ -160,15 +162,7 @@ def _check_type(name, value, type_name):
     raise AssertionError(f"unhandled config field type {t}")
 
 
-def _unique_keys(pairs):
-    """json object_pairs_hook: a key given twice is an error, not its last value (as in the C++
-    parser, models/graph/json_strict.h)."""
-    out = {}
-    for k, v in pairs:
-        if k in out:
-            raise ConfigError(f"config: JSON has the key '{k}' twice in one object")
-        out[k] = v
-    return out
+_unique_keys = unique_keys(lambda k: ConfigError(f"config: JSON has the key '{k}' twice in one object"))
 
 
 def load_config(spec: str) -> Config:

@@ -17,6 +17,8 @@ from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 import numpy as np
 import torch
 
+from json_strict import unique_keys
+
 # dtype name -> (bytes per element, torch dtype)
 DTYPES = {
     "F64": (8, torch.float64),
@@ -99,19 +101,6 @@ def save_file(tensors: Dict[str, torch.Tensor], path: str, metadata: Optional[Di
     write_streaming(path, specs, lambda n: as_torch[n], metadata)
 
 
-def _unique_keys(path: str):
-    """json object_pairs_hook: a key given twice (a tensor listed twice) is an error, not its last
-    entry, as in the C++ reader (models/graph/json_strict.h)."""
-    def hook(pairs):
-        out = {}
-        for k, v in pairs:
-            if k in out:
-                raise SafetensorsError(f"safetensors: {path}: header has the key '{k}' twice in one object")
-            out[k] = v
-        return out
-    return hook
-
-
 def read_header(path: str) -> Tuple[Dict[str, dict], Dict[str, str], int, int]:
     """Validate the header; returns (entries, metadata, data_start, data_len)."""
     try:
@@ -127,7 +116,8 @@ def read_header(path: str) -> Tuple[Dict[str, dict], Dict[str, str], int, int]:
     except OSError as exc:
         raise SafetensorsError(f"safetensors: {path}: {exc.strerror}") from None
     try:
-        header = json.loads(blob.decode("utf-8"), object_pairs_hook=_unique_keys(path))
+        header = json.loads(blob.decode("utf-8"), object_pairs_hook=unique_keys(
+            lambda k: SafetensorsError(f"safetensors: {path}: header has the key '{k}' twice in one object")))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise SafetensorsError(f"safetensors: {path}: header is not valid UTF-8 JSON ({exc})") from None
     if not isinstance(header, dict):
