@@ -14,17 +14,18 @@ int main(int argc, char** argv) {
   if (!s.ok()) return std::fprintf(stderr, "%s\n", s.message().c_str()), 1;
   const osmi::ModelInputs mi = osmi::model_inputs(*model);
 
-  osmi::HashTextEmbedder text(mi.d_llp);  // or feed ada-002 vectors through h_llp / h_vci
+  osmi::HashTextEmbedder text(mi.d_llp);
   osmi::PipelineOptions opt;
   opt.max_image_width = 640, opt.max_image_height = 480;  // largest camera frame we will pass
   opt.budget_ms = 100;                                       // 10 Hz deadline
-  opt.text_embedder = &text;
+  // Texts only through the encoder the model was trained with; else ada-002 vectors (h_llp/h_vci).
+  if (model->text_encoder() == text.name()) opt.text_embedder = &text;
   std::unique_ptr<osmi::Pipeline> pipe;
   if (!(s = osmi::Pipeline::create(*model, opt, &pipe)).ok()) return std::fprintf(stderr, "%s\n", s.message().c_str()), 1;
 
   // Stand-ins for the camera, SAM and the point cloud the robot already has in memory.
   std::vector<uint8_t> rgb(640 * 480 * 3, 90), sam(640 * 480 * 3, 0);
-  std::vector<float> xyz(3 * 1000), feats(1000 * mi.d_os, 0.1f);
+  std::vector<float> xyz(3 * 1000), feats(1000 * mi.d_os, 0.1f), llp(mi.d_llp, 0.02f), vci(mi.d_vci, 0.02f);
   for (size_t i = 0; i < xyz.size(); ++i) xyz[i] = float(i % 97) * 0.05f;
   osmi::ImageView image{rgb.data(), 640, 480, 3, 0}, seg{sam.data(), 640, 480, 3, 0};
   osmi::PointCloudView cloud{xyz.data(), 1000, 3, feats.data(), 0};
@@ -32,8 +33,12 @@ int main(int argc, char** argv) {
   osmi::FrameInputs in;
   in.image = image;
   in.seg = &seg;
-  in.instruction = "bring me the pillow closest to the potted plant";
-  in.description = "a sofa with two pillows next to a potted plant";
+  if (opt.text_embedder) {
+    in.instruction = "bring me the pillow closest to the potted plant";
+    in.description = "a sofa with two pillows next to a potted plant";
+  } else {
+    in.h_llp = llp.data(), in.h_vci = vci.data();  // what the robot's embedding service returned
+  }
   in.cloud = &cloud;
   in.camera[0] = 0.5, in.camera[1] = 1.2, in.camera[2] = 0.3;
   for (int frame = 0; frame < 3; ++frame) {  // the control loop

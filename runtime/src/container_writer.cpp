@@ -1,5 +1,7 @@
 #include "osmi/container_writer.h"
 
+#include <unistd.h>
+
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -35,25 +37,32 @@ std::vector<uint8_t> build_container(const uint8_t* flatbuffer, size_t fb_size,
   return image;
 }
 
+// Written to a temporary file beside `path` and renamed over it: a process that has the old file
+// mapped (a robot running the model) keeps reading the old inode, where truncating in place would
+// make its next read fault (SIGBUS); and a failed write leaves the old file as it was.
 Status write_container(const std::string& path, const uint8_t* flatbuffer, size_t fb_size,
                        const uint8_t* data, size_t data_size) {
   const std::vector<uint8_t> image = build_container(flatbuffer, fb_size, data, data_size);
-  std::FILE* f = std::fopen(path.c_str(), "wb");
+  const std::string tmp = path + ".tmp" + std::to_string(::getpid());
+  std::FILE* f = std::fopen(tmp.c_str(), "wb");
   if (!f) {
     return Status(StatusCode::kIoError,
-                  "cannot open '" + path + "' for writing: " + std::strerror(errno));
+                  "cannot open '" + tmp + "' for writing: " + std::strerror(errno));
   }
   const size_t written = std::fwrite(image.data(), 1, image.size(), f);
   const int write_errno = errno;
   const bool closed = std::fclose(f) == 0;
+  const int close_errno = errno;
+  Status st;
   if (written != image.size()) {
-    return Status(StatusCode::kIoError,
-                  "short write to '" + path + "': " + std::strerror(write_errno));
+    st = Status(StatusCode::kIoError, "short write to '" + tmp + "': " + std::strerror(write_errno));
+  } else if (!closed) {
+    st = Status(StatusCode::kIoError, "cannot close '" + tmp + "': " + std::strerror(close_errno));
+  } else if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    st = Status(StatusCode::kIoError, "cannot rename '" + tmp + "' to '" + path + "': " + std::strerror(errno));
   }
-  if (!closed) {
-    return Status(StatusCode::kIoError, "cannot close '" + path + "': " + std::strerror(errno));
-  }
-  return Status::Ok();
+  if (!st.ok()) std::remove(tmp.c_str());
+  return st;
 }
 
 }  // namespace osmi

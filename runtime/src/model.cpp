@@ -6,8 +6,11 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include <cerrno>
 #include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <new>
 #include <string>
@@ -42,6 +45,7 @@ struct Model::Impl {
   std::unordered_map<std::string_view, int> tensor_index;
   // Converted weights shared by this model's Sessions (converted_weights.h).
   detail::ConvertedWeightCache converted_weights;
+  std::atomic<int> live_sessions{0};  // Sessions (and so Pipelines) created from this model
 
   ~Impl() {
     if (mapping) munmap(mapping, mapping_size);
@@ -54,7 +58,22 @@ Model::Model() : impl_(std::make_unique<Impl>()) {}
 detail::ConvertedWeightCache& detail::converted_weight_cache(const Model& model) {
   return model.impl_->converted_weights;
 }
-Model::~Model() = default;
+Model::~Model() {
+  const int live = impl_ ? impl_->live_sessions.load() : 0;
+  if (live > 0) {
+    // Every one of them holds references into this model; going on would be a use-after-free
+    // at their next run or destruction (model.h: the Model must outlive its Sessions).
+    std::fprintf(stderr,
+                 "osmi: a Model was destroyed while %d Session(s)/Pipeline(s) created from it are alive; "
+                 "destroy those first\n", live);
+    std::abort();
+  }
+}
+
+namespace detail {
+void attach_session(const Model& model) { model.impl_->live_sessions.fetch_add(1); }
+void detach_session(const Model& model) { model.impl_->live_sessions.fetch_sub(1); }
+}  // namespace detail
 
 // Function-try-blocks: an allocation failure anywhere in loading (the Model, its name index, an
 // error message) becomes a Status instead of escaping the API.
@@ -74,7 +93,9 @@ Status Model::from_buffer(const void* data, size_t size, const LoadOptions& opti
 
 Status Model::load(const std::string& path, const LoadOptions& options,
                    std::unique_ptr<Model>* out) try {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  // O_NONBLOCK: opening a FIFO for reading would otherwise wait for a writer forever; the
+  // S_ISREG check below then refuses it. (No effect on a regular file's reads.)
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
   if (fd < 0) {
     return Status(StatusCode::kIoError, "cannot open '" + path + "': " + std::strerror(errno));
   }
@@ -135,6 +156,7 @@ Status Model::Impl::verify(const unsigned char* img, size_t size, const LoadOpti
   OSMI_RETURN_IF_ERROR(detail::check_container(img, size, options.verify_checksum, &view));
   const fb::Model& root = *view.root;
   OSMI_RETURN_IF_ERROR(detail::check_graph(root, view.header.data_size));
+  OSMI_RETURN_IF_ERROR(detail::check_config(root));
   OSMI_RETURN_IF_ERROR(detail::check_winograd_weights(root, view.data));
   // A model trained with a text encoder this build lacks would embed texts wrongly; refuse it
   // here rather than at the first text.

@@ -5,6 +5,7 @@
 //                    offsets inside the data section / arena), model inputs/outputs, every op's
 //                    arity and shapes (check_op), def-before-use and the memory plan (no two
 //                    arena tensors share bytes while both are live).
+//   check_config:    the config table in range and consistent with the graph inputs/output.
 //   check_winograd_weights: sampled data check of the optional pre-transformed Winograd
 //                    weights against the weights they were transformed from.
 // Every failure is a kInvalidModel Status with a one-line message naming the problem.
@@ -39,6 +40,11 @@ Status check_container(const unsigned char* image, size_t size, bool verify_chec
 
 // `data_size`: bytes of the weights section every Weight tensor must fit in.
 Status check_graph(const fb::Model& model, uint64_t data_size);
+
+// After check_graph: when the model has a config table (osmi-convert always writes one), its
+// fields are in range and agree with the graph's inputs (img, seg, h_llp, h_vci, ova_feats) and
+// output (vertices), which the Pipeline sizes by them (config_check.cpp).
+Status check_config(const fb::Model& model);
 
 // After check_graph, with the weights section `data`: each Conv2d's optional Winograd U
 // (weight 2) is this runtime's transform of its weight 0, on sampled channel pairs, bit for bit

@@ -1,7 +1,9 @@
 #include "osmi/pipeline.h"
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <new>
 #include <string>
 #include <vector>
@@ -36,6 +38,7 @@ struct Pipeline::Impl {
   std::vector<double> vertices_px, raster_scratch;
   std::vector<uint32_t> nearest;
   std::vector<float> vertices_norm;
+  std::atomic<bool> running{false};  // a run() is in progress (run refuses a second meanwhile)
 
   Status check_image(const char* what, const ImageView& v) const {
     if (!v.data) return invalid(std::string(what) + ": no pixel data");
@@ -62,14 +65,22 @@ struct Pipeline::Impl {
     size_t n = 0;
     float* dst = session->input_data(name, &n);
     if (!dst || n != size_t(d)) return Status(StatusCode::kInternal, std::string("model has no input ") + name);
+    if (vec && !text.empty())
+      return invalid(std::string(name) + ": give the vector or the " + text_flag + ", not both");
     if (vec) return session->set_input(name, vec, n);  // also rejects NaN/Inf, naming the input
-    if (text.empty()) return invalid(std::string(name) + ": give a [" + std::to_string(d) + "] vector or a " + text_flag);
+    if (text.empty()) return invalid(std::string(name) + ": give a [" + std::to_string(d) + "] vector or the " + text_flag);
     if (!opt.text_embedder)
       return invalid(std::string(text_flag) + ": this pipeline has no text embedder; pass the " + name + " vector");
     if (opt.text_embedder->dim() != d)
       return invalid(std::string(text_flag) + ": text embedder '" + opt.text_embedder->name() + "' gives " +
                      std::to_string(opt.text_embedder->dim()) + "-d vectors, the model's " + name + " is " + std::to_string(d));
-    return opt.text_embedder->embed(text, dst);
+    Status st = opt.text_embedder->embed(text, dst);
+    if (!st.ok()) return st;
+    for (int i = 0; i < d; ++i)  // a caller's embedder is not trusted more than a caller's vector
+      if (!std::isfinite(dst[i]))
+        return invalid(std::string(text_flag) + ": text embedder '" + opt.text_embedder->name() +
+                       "' produced a non-finite value at " + std::to_string(i));
+    return Status::Ok();
   }
 };
 
@@ -98,6 +109,7 @@ const Session& Pipeline::session() const { return *impl_->session; }
 // Function-try-block: an allocation failure in the pipeline's buffers becomes a Status (the
 // Session inside reports its own).
 Status Pipeline::create(const Model& model, const PipelineOptions& options, std::unique_ptr<Pipeline>* out) try {
+  if (!out) return invalid("Pipeline::create: out is null");
   std::unique_ptr<Pipeline> p(new Pipeline());
   Impl& m = *p->impl_;
   m.model = &model;
@@ -114,12 +126,26 @@ Status Pipeline::create(const Model& model, const PipelineOptions& options, std:
   m.use_vci = c->use_vci();
   m.use_ova = c->use_ova();
   m.pixel_scale = static_cast<float>(c->pixel_scale());
-  if (m.opt.max_image_width <= 0) m.opt.max_image_width = m.W;
-  if (m.opt.max_image_height <= 0) m.opt.max_image_height = m.H;
+  if (m.opt.max_image_width < 0 || m.opt.max_image_height < 0)
+    return invalid("max image size " + std::to_string(m.opt.max_image_width) + "x" +
+                   std::to_string(m.opt.max_image_height) + " is negative (0 means the model's W x H)");
+  if (m.opt.max_image_width == 0) m.opt.max_image_width = m.W;
+  if (m.opt.max_image_height == 0) m.opt.max_image_height = m.H;
   if (m.opt.max_image_width > 32768 || m.opt.max_image_height > 32768)
     return invalid("max image size " + std::to_string(m.opt.max_image_width) + "x" + std::to_string(m.opt.max_image_height) +
                    " is larger than 32768x32768");
   if (m.opt.budget_ms < 0 || !std::isfinite(m.opt.budget_ms)) return invalid("budget_ms must be a finite number >= 0");
+  // The embedder must be the one the model was trained with: a built-in one (osmi-hash-v1) on a
+  // model that records another encoder or none (it was trained on ada-002 vectors, say) would give
+  // vectors from a different space, silently. A caller's own embedder (its name not a built-in)
+  // is accepted for a model that records none: that is how a robot plugs in its ada-002 client.
+  if (m.opt.text_embedder) {
+    const std::string_view mine = m.opt.text_embedder->name(), theirs = model.text_encoder();
+    if (theirs.empty() ? is_known_text_encoder(mine) : mine != theirs)
+      return invalid("text_embedder '" + std::string(mine) + "' does not match the model's text encoder " +
+                     (theirs.empty() ? std::string("(none: the model takes h_llp/h_vci vectors)")
+                                     : "'" + std::string(theirs) + "'"));
+  }
   Status st = Session::create(model, options.session, &m.session);
   if (!st.ok()) return st;
   size_t n = 0;
@@ -136,10 +162,20 @@ Status Pipeline::create(const Model& model, const PipelineOptions& options, std:
   return Status::Ok();
 } catch (const std::bad_alloc&) {
   return detail::out_of_memory("creating a pipeline", {}, 0);
+} catch (const std::exception& e) {  // e.g. std::length_error: no exception leaves the API
+  return Status(StatusCode::kInternal, std::string("creating a pipeline: ") + e.what());
 }
 
 Status Pipeline::run(const FrameInputs& in, FrameResult* r) {
   Impl& m = *impl_;
+  if (!r) return invalid("Pipeline::run: result is null");
+  // One run at a time (pipeline.h): the buffers and the Session are this Pipeline's own.
+  if (m.running.exchange(true, std::memory_order_acquire))
+    return invalid("Pipeline::run called while another run of this Pipeline is in progress (one Pipeline per thread)");
+  struct Release {
+    std::atomic<bool>& flag;
+    ~Release() { flag.store(false, std::memory_order_release); }
+  } release{m.running};
   const auto t0 = Clock::now();
   Status st = m.check_image("image", in.image);
   if (!st.ok()) return st;
@@ -163,6 +199,9 @@ Status Pipeline::run(const FrameInputs& in, FrameResult* r) {
       if (c.count < size_t(m.n_near))
         return invalid("cloud has " + std::to_string(c.count) + " points, the model needs N_near = " + std::to_string(m.n_near));
       if (c.xyz_stride < 3) return invalid("cloud: xyz_stride must be >= 3");
+      if (c.feature_stride && c.feature_stride < size_t(m.d_os))
+        return invalid("cloud: feature_stride " + std::to_string(c.feature_stride) + " is less than d_os = " +
+                       std::to_string(m.d_os) + " (0 means d_os)");
       for (int a = 0; a < 3; ++a)
         if (!std::isfinite(in.camera[a])) return invalid("camera: position must be three finite numbers");
       for (size_t i = 0; i < c.count; ++i)
@@ -187,13 +226,19 @@ Status Pipeline::run(const FrameInputs& in, FrameResult* r) {
     }
   }
   const auto t1 = Clock::now();
-  if ((st = m.session->run(&r->inference), !st.ok())) return st;
+  // A Session deadline miss (SessionOptions::deadline_is_error) still wrote the outputs
+  // (session.h): finish the frame and return that status with the result filled in.
+  const Status session_st = m.session->run(&r->inference);
+  if (!session_st.ok() && session_st.code() != StatusCode::kDeadlineExceeded) return session_st;
   const auto t2 = Clock::now();
 
   size_t n = 0;
   const float* y = m.session->output_data("vertices", &n);
   const int nv = static_cast<int>(n / 2);
   const int ow = in.image.width, oh = in.image.height;
+  for (size_t i = 0; i < n; ++i)
+    if (!std::isfinite(y[i]))  // e.g. finite but extreme inputs (3e38) overflowing inside the network
+      return Status(StatusCode::kInternal, "the network produced a non-finite vertex (inputs out of any trained range?)");
   for (size_t i = 0; i < n; ++i) m.vertices_norm[i] = y[i];
   // §10.1: x = u * W_in, then / s_x with s_x = W_in / W_orig, i.e. x = u * W_orig.
   for (int i = 0; i < nv; ++i) {
@@ -213,7 +258,9 @@ Status Pipeline::run(const FrameInputs& in, FrameResult* r) {
   r->preprocess_ms = ms(t0, t1);
   r->postprocess_ms = ms(t2, t3);
   r->total_ms = ms(t0, t3);
-  r->deadline_met = m.opt.budget_ms <= 0 || r->total_ms <= m.opt.budget_ms;
+  // Both budgets count: the frame's (PipelineOptions) and the inference's (SessionOptions).
+  r->deadline_met = (m.opt.budget_ms <= 0 || r->total_ms <= m.opt.budget_ms) && r->inference.deadline_met;
+  if (!session_st.ok()) return session_st;
   if (!r->deadline_met && m.opt.deadline_is_error)
     return Status(StatusCode::kDeadlineExceeded, "frame took " + std::to_string(r->total_ms) + " ms, budget " +
                                                      std::to_string(m.opt.budget_ms) + " ms");

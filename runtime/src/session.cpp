@@ -5,6 +5,7 @@
 #include <sys/mman.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -61,6 +62,8 @@ class DenormalScope {
 
 struct Session::Impl {
   const Model* model = nullptr;
+  bool attached = false;             // counted in the model's users (detach_session in ~Impl)
+  std::atomic<bool> running{false};  // a run() is in progress (Session::run refuses a second)
   unsigned char* arena = nullptr;
   size_t arena_size = 0;
   size_t arena_alignment = 0;
@@ -84,6 +87,7 @@ struct Session::Impl {
     pool.reset();
     if (locked_arena) detail::unlock_region(arena, arena_size);
     if (owns_arena) ::operator delete(arena, std::align_val_t(owned_alignment));
+    if (attached) detail::detach_session(*model);  // last: the backend above used the model
   }
   // Tensor index of `name` if it is an arena tensor of `kind`, else -1.
   int find(std::string_view name, fb::TensorKind kind) const {
@@ -129,6 +133,8 @@ Status Session::create(const Model& model, const SessionOptions& options,
   impl.options = options;
   OSMI_RETURN_IF_ERROR(detail::make_backend(options.device, &impl.backend, &impl.device_note));
   impl.model = &model;
+  detail::attach_session(model);
+  impl.attached = true;
   const size_t need = model.arena_bytes();
   impl.arena_alignment =
       std::max<size_t>(format::kArenaAlignment, model.graph().plan()->alignment());
@@ -278,6 +284,17 @@ const float* Session::output_data(std::string_view name, size_t* count) const {
 Status Session::run(RunStats* stats) { return run(RunOptions{}, stats); }
 
 Status Session::run(const RunOptions& options, RunStats* stats) {
+  if (std::isnan(options.budget_ms) || std::isinf(options.budget_ms))
+    return Status(StatusCode::kInvalidArgument, "RunOptions::budget_ms must be finite");
+  // A Session is single-threaded (session.h): a second run() meanwhile would share the arena and
+  // return a mix of two runs. Refuse it instead. (Uncontended: one exchange per run.)
+  if (impl_->running.exchange(true, std::memory_order_acquire))
+    return Status(StatusCode::kInvalidArgument,
+                  "Session::run called while another run of this Session is in progress (one Session per thread)");
+  struct Release {
+    std::atomic<bool>& flag;
+    ~Release() { flag.store(false, std::memory_order_release); }
+  } release{impl_->running};
   const double budget = options.budget_ms < 0 ? impl_->options.budget_ms : options.budget_ms;
   if (!stats && budget <= 0) {
     DenormalScope ftz(impl_->options.flush_denormals);

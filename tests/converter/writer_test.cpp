@@ -2,7 +2,9 @@
 // against the graph and the plan, weights bytes in the 64-aligned data section.
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <cstring>
+#include <functional>
 #include <fstream>
 #include <random>
 
@@ -11,6 +13,7 @@
 #include "model_writer.h"
 #include "osmi/container_writer.h"
 #include "osmi/format.h"
+#include "osmi/model.h"
 #include "osmi/osmi_model_generated.h"
 #include "test_util.h"
 
@@ -112,6 +115,41 @@ TEST_F(WriterTest, ContainerHeaderAndChecksum) {
   EXPECT_EQ(h.file_size, image_.size());
   EXPECT_EQ(h.checksum, format::container_checksum(image_.data(), image_.size()));
   EXPECT_EQ(std::memcmp(image_.data() + h.data_offset, m_.data.data(), m_.data.size()), 0);
+}
+
+// The runtime checks the config table against the graph (runtime/src/config_check.cpp): a file
+// whose config disagrees with its tensors (valid checksum, e.g. hand-edited) fails Model load,
+// instead of passing it and sizing the Pipeline's buffers from a wrong or negative height.
+TEST_F(WriterTest, RuntimeRefusesAConfigThatDisagreesWithTheGraph) {
+  auto load_with = [&](const std::function<void(graph::ModelConfig&)>& edit) {
+    graph::Graph g = g_;
+    edit(g.config);
+    SerializedModel m;
+    Status s = serialize_model(g, lt_, plan_, &m);
+    if (!s.ok()) return s.message();
+    const std::vector<uint8_t> img = build_container(m.flatbuffer.data(), m.flatbuffer.size(), m.data.data(), m.data.size());
+    void* aligned = std::aligned_alloc(64, (img.size() + 63) / 64 * 64);
+    std::memcpy(aligned, img.data(), img.size());
+    std::unique_ptr<Model> model;
+    s = Model::from_buffer(aligned, img.size(), {}, &model);
+    model.reset();
+    std::free(aligned);
+    return s.ok() ? std::string("ok") : s.message();
+  };
+  const graph::ModelConfig& c = g_.config;
+  EXPECT_EQ(load_with([](graph::ModelConfig&) {}), "ok");
+  EXPECT_EQ(load_with([](graph::ModelConfig& x) { x.H += 32; }),
+            "config: input 'img' has shape [3," + std::to_string(c.H) + "," + std::to_string(c.W) +
+                "], the config says [3," + std::to_string(c.H + 32) + "," + std::to_string(c.W) + "]");
+  EXPECT_EQ(load_with([](graph::ModelConfig& x) { x.H = -2147483584; }),
+            "config: H = -2147483584, expected 1..65536");
+  EXPECT_EQ(load_with([](graph::ModelConfig& x) { x.W = 48; }), "config: H x W = 64x48 must be multiples of 32");
+  EXPECT_EQ(load_with([](graph::ModelConfig& x) { x.use_vci = true; }), "config: the graph has no input 'h_vci'");
+  EXPECT_EQ(load_with([](graph::ModelConfig& x) { x.N_q = 12; }),
+            "config: output 'vertices' has shape [" + std::to_string(c.N_q) + ",2], the config says [12,2]");
+  EXPECT_EQ(load_with([](graph::ModelConfig& x) { x.pixel_scale = 0; }), "config: pixel_scale = 0.000000, expected finite > 0");
+  EXPECT_EQ(load_with([](graph::ModelConfig& x) { x.use_seg = false; }),
+            "config: input 'seg' is present but the config switches it off");
 }
 
 TEST_F(WriterTest, ShapesOnlyGraphIsNotWritable) {

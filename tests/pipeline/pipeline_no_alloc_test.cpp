@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include "alloc_counter.h"
+#include "callers_embedder.h"
 #include "convert.h"
 #include "osmi/pipeline.h"
 #include "safetensors.h"
@@ -38,7 +39,7 @@ TEST(PipelineNoAlloc, SteadyStateAllocatesNothing) {
   const auto* iu = g.find("img_u8");
   const auto* su = g.find("seg_u8");
   osmi::ImageView img{iu->data, W, H, 3, 0}, seg{su->data, W, H, 3, 0};
-  osmi::HashTextEmbedder emb(osmi::model_inputs(*model).d_vci);
+  osmi::test::CallersEmbedder emb(osmi::model_inputs(*model).d_vci);  // the model records no encoder
   osmi::PipelineOptions po;
   po.text_embedder = &emb;
   po.budget_ms = 1e6;

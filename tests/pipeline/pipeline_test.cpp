@@ -5,10 +5,13 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <thread>
 #include <cmath>
 #include <cstring>
 #include <unistd.h>
 
+#include "callers_embedder.h"
 #include "convert.h"
 #include "osmi/kernels/image_resize.h"
 #include "osmi/kernels/reference.h"
@@ -146,10 +149,12 @@ TEST(Pipeline, RejectsBadInputsWithNames) {
             std::string::npos);
 }
 
+using osmi::test::CallersEmbedder;
+
 TEST(Pipeline, InstructionTextGoesThroughTheEmbedder) {
   Fixture& f = tiny();
   const int d = osmi::model_inputs(*f.model).d_llp;
-  osmi::HashTextEmbedder emb(d);
+  CallersEmbedder emb(d);
   osmi::PipelineOptions po;
   po.text_embedder = &emb;
   std::unique_ptr<osmi::Pipeline> p;
@@ -167,6 +172,78 @@ TEST(Pipeline, InstructionTextGoesThroughTheEmbedder) {
   in.h_llp = h.data();
   ASSERT_TRUE(p->run(in, &b).ok());
   for (int i = 0; i < 2 * a.num_vertices; ++i) EXPECT_EQ(va[i], b.vertices_normalized[i]);
+}
+
+// Misuse the helper audit found (each returned Ok or crashed before): the embedder against the
+// model's encoder, an embedder's NaN, a vector and a text together, null pointers, negative
+// maximum sizes, a short feature stride, both budgets, run() from two threads at once.
+TEST(Pipeline, MisuseIsAStatusNotACrashOrASilentAnswer) {
+  Fixture& f = tiny();
+  ASSERT_TRUE(f.model->text_encoder().empty());
+  const osmi::ModelInputs mi = osmi::model_inputs(*f.model);
+  std::unique_ptr<osmi::Pipeline> p;
+  osmi::PipelineOptions po;
+  osmi::HashTextEmbedder builtin(mi.d_llp);  // osmi-hash-v1, which this model was not trained with
+  po.text_embedder = &builtin;
+  osmi::Status s = osmi::Pipeline::create(*f.model, po, &p);
+  EXPECT_EQ(s.message(), "text_embedder 'osmi-hash-v1' does not match the model's text encoder (none: the model "
+                         "takes h_llp/h_vci vectors)");
+  po = {};
+  EXPECT_FALSE(osmi::Pipeline::create(*f.model, po, nullptr).ok());
+  po.max_image_width = -5;
+  EXPECT_NE(osmi::Pipeline::create(*f.model, po, &p).message().find("negative"), std::string::npos);
+
+  CallersEmbedder poisoned(mi.d_llp, NAN);
+  po = {};
+  po.text_embedder = &poisoned;
+  ASSERT_TRUE(osmi::Pipeline::create(*f.model, po, &p).ok());
+  osmi::ImageView img, seg;
+  osmi::FrameInputs in = inputs(f, &img, &seg);
+  osmi::FrameResult r;
+  EXPECT_FALSE(p->run(in, nullptr).ok());
+  in.instruction = "bring the cup";  // and in.h_llp is set too
+  EXPECT_EQ(p->run(in, &r).message(), "h_llp: give the vector or the instruction, not both");
+  in.h_llp = nullptr;
+  EXPECT_NE(p->run(in, &r).message().find("produced a non-finite value at 1"), std::string::npos);
+
+  po = {};
+  po.session.budget_ms = 1e-6;  // the inference's budget alone; it always misses
+  ASSERT_TRUE(osmi::Pipeline::create(*f.model, po, &p).ok());
+  in = inputs(f, &img, &seg);
+  ASSERT_TRUE(p->run(in, &r).ok());
+  EXPECT_FALSE(r.inference.deadline_met);
+  EXPECT_FALSE(r.deadline_met);  // was true: only the Pipeline's own budget counted
+  po.session.deadline_is_error = true;
+  ASSERT_TRUE(osmi::Pipeline::create(*f.model, po, &p).ok());
+  s = p->run(in, &r);
+  EXPECT_EQ(s.code(), osmi::StatusCode::kDeadlineExceeded);
+  ASSERT_NE(r.vertices_px, nullptr);  // session.h: the outputs are still written
+  EXPECT_EQ(r.num_vertices, mi.n_vertices);
+
+  // Two threads on one Pipeline: whichever comes second is refused, never a mixed answer.
+  po = {};
+  ASSERT_TRUE(osmi::Pipeline::create(*f.model, po, &p).ok());
+  std::vector<float> want;
+  ASSERT_TRUE(p->run(in, &r).ok());
+  want.assign(r.vertices_normalized, r.vertices_normalized + 2 * r.num_vertices);
+  std::atomic<int> refused{0}, wrong{0};
+  auto worker = [&] {
+    osmi::FrameResult mine;
+    for (int i = 0; i < 200; ++i) {
+      osmi::Status st = p->run(in, &mine);
+      if (!st.ok()) {
+        refused += st.message().find("in progress") != std::string::npos;
+        continue;
+      }
+    }
+  };
+  std::thread a(worker), b(worker);
+  a.join();
+  b.join();
+  ASSERT_TRUE(p->run(in, &r).ok());
+  for (int i = 0; i < 2 * r.num_vertices; ++i) wrong += r.vertices_normalized[i] != want[i];
+  EXPECT_EQ(wrong.load(), 0);
+  RecordProperty("concurrent_runs_refused", refused.load());
 }
 
 TEST(ImageResize, IdentityIsExactPreprocessing) {

@@ -2,10 +2,16 @@
 // message; with the checksum off, the structural checks alone still keep garbage from crashing.
 #include <gtest/gtest.h>
 
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <random>
 
 #include "graph_builder.h"
+#include "osmi/container_writer.h"
 #include "osmi/format.h"
 #include "osmi/kernels/conv_winograd.h"
 #include "osmi/session.h"
@@ -471,6 +477,54 @@ TEST(Loader, FileErrors) {
   s = Model::from_buffer(buf + 8, 64, {}, &m);
   EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(s.message(), "model buffer is not 64-byte aligned");
+}
+
+// A FIFO is refused at once, not waited on for a writer (open without O_NONBLOCK blocked forever).
+TEST(Loader, FifoIsRefusedWithoutBlocking) {
+  const std::string fifo = testing::TempDir() + "/osmi_loader_fifo_" + std::to_string(::getpid());
+  ::unlink(fifo.c_str());
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  std::unique_ptr<Model> m;
+  const Status s = Model::load(fifo, {}, &m);
+  ::unlink(fifo.c_str());
+  EXPECT_EQ(s.message(), "'" + fifo + "' is not a regular file");
+}
+
+// Writing a model again to the path a loaded model maps (osmi-convert over a running robot's
+// file) replaces the file by rename: the loaded model keeps its pages and still runs.
+TEST(Loader, RewritingTheLoadedPathLeavesTheLoadedModelIntact) {
+  GraphBuilder g = chain_builder();
+  const std::vector<uint8_t> img = g.finish();
+  const std::string path = testing::TempDir() + "/osmi_loader_rewrite_" + std::to_string(::getpid()) + ".osmi";
+  format::FileHeader h;
+  std::memcpy(&h, img.data(), sizeof(h));
+  const uint8_t* fbuf = img.data() + format::kHeaderSize;
+  ASSERT_TRUE(write_container(path, fbuf, h.flatbuffer_size, img.data() + h.data_offset, h.data_size).ok());
+  std::unique_ptr<Model> m;
+  ASSERT_TRUE(Model::load(path, {}, &m).ok());
+  std::unique_ptr<Session> s;
+  ASSERT_TRUE(Session::create(*m, {}, &s).ok());
+  ASSERT_TRUE(s->run().ok());
+  const uint8_t tiny_fb[8] = {};
+  ASSERT_TRUE(write_container(path, tiny_fb, sizeof(tiny_fb), nullptr, 0).ok());  // a much shorter file
+  EXPECT_TRUE(s->run().ok());  // truncating in place would have made this read fault (SIGBUS)
+  s.reset();
+  m.reset();
+  std::remove(path.c_str());
+}
+
+// model.h: the Model must outlive its Sessions. Destroying it first stops the process with a
+// message, instead of the use-after-free it would be.
+TEST(LoaderDeathTest, DestroyingAModelBeforeItsSessionAbortsWithAMessage) {
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  EXPECT_DEATH(
+      {
+        LoadedImage li = load_image(chain_builder().finish());
+        std::unique_ptr<Session> s;
+        if (!Session::create(*li.model, {}, &s).ok()) std::abort();
+        li.model.reset();
+      },
+      "a Model was destroyed while 1 Session\\(s\\)/Pipeline\\(s\\) created from it are alive");
 }
 
 // A flipped arena_bytes can ask for gigabytes, which create() would legitimately allocate and

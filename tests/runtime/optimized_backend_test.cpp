@@ -253,6 +253,7 @@ TEST(OptimizedBackend, WideStrideTwoConvsRunAsWinogradAndMatchReference) {
         EXPECT_EQ(s->mapped_weight_bytes_read(),
                   span(first_op_weight(*stored.model, 1), *stored.model->graph().tensors()->Get(u)))
             << what << ", stored U";
+        s.reset();  // the Session goes before its Model (stored), as model.h requires
       }
       const Outputs direct = run_once(*li.model, g, opts(false, 1, false), &s);
       expect_close(direct, ref, what + " direct");
@@ -307,6 +308,7 @@ TEST(OptimizedBackend, WideFeatureMapsRunAsFourByFourWinogradAndMatchReference) 
         EXPECT_EQ(s->mapped_weight_bytes_read(),
                   span(first_op_weight(*stored.model, 1), *stored.model->graph().tensors()->Get(u)))
             << wu;
+        s.reset();  // the Session goes before its Model (stored), as model.h requires
       }
     }
   }

@@ -1,5 +1,12 @@
 // A loaded, fully verified .osmi model. Immutable after load and shareable between sessions
 // (and threads): weights are used in place from the read-only mapping.
+//
+// Lifetime: the Model must outlive every Session and Pipeline created from it (they read its
+// weights and plan in place). Destroying it while one is alive is a programming error that ~Model
+// reports on stderr and stops the process for (abort), instead of leaving dangling references.
+// The mapped file must not change while the model is loaded: truncating it makes later reads
+// fault (SIGBUS). osmi-convert writes a new file and renames it over the old path, so converting
+// again to the path a running robot has loaded is safe: the robot keeps the old file.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -15,6 +22,9 @@ class Model;
 namespace detail {
 class ConvertedWeightCache;  // runtime-internal: weights Sessions convert, shared among them
 ConvertedWeightCache& converted_weight_cache(const Model& model);
+// Session::create / ~Session count the live Sessions of a model (see ~Model).
+void attach_session(const Model& model);
+void detach_session(const Model& model);
 }  // namespace detail
 
 // Text encoders this runtime implements (text_embedder.h), by the name a model records in its
@@ -56,6 +66,8 @@ class Model {
  private:
   Model();
   friend detail::ConvertedWeightCache& detail::converted_weight_cache(const Model& model);
+  friend void detail::attach_session(const Model& model);
+  friend void detail::detach_session(const Model& model);
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

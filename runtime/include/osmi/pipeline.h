@@ -3,6 +3,11 @@
 // image, language vectors or texts, OVA features or a point cloud) and get the polygon in the
 // original image's pixels plus its mask. Spec §2 (inputs), §3 (preprocessing), §10 (polygon,
 // even-odd mask). All buffers are sized at create(); Pipeline::run performs no heap allocation.
+//
+// Threads: a Pipeline is one frame at a time (its Session and buffers are its own). run() from a
+// second thread while one is in progress returns kInvalidArgument ("... in progress") instead of
+// mixing two frames; use one Pipeline per thread (they may share a Model). Lifetime: the Model
+// must outlive the Pipeline (model.h).
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -52,7 +57,10 @@ struct PipelineOptions {
   bool want_mask = true;
   double budget_ms = 0;          // > 0: FrameResult::deadline_met compares the total against it
   bool deadline_is_error = false;  // with budget_ms: a missed deadline returns kDeadlineExceeded
-  // Offline text provider for instruction/description texts; not owned. Null: texts are refused.
+  // Text provider for instruction/description texts; not owned. Null: texts are refused. It must
+  // match the model: the encoder the model records (Model::text_encoder()) by name; a model that
+  // records none takes only a caller's own embedder (a name that is not a built-in encoder, e.g. a
+  // client of the ada-002 service it was trained with). Its vectors are checked to be finite.
   const TextEmbedder* text_embedder = nullptr;
 };
 
@@ -73,7 +81,7 @@ struct FrameResult {
   int width = 0, height = 0;
   double preprocess_ms = 0, postprocess_ms = 0, total_ms = 0;
   RunStats inference;
-  bool deadline_met = true;
+  bool deadline_met = true;                    // the frame's budget and the inference's (both)
   size_t cloud_points = 0;                     // points scanned for OVA (0: features given)
 };
 
@@ -85,7 +93,11 @@ class Pipeline {
   Pipeline(const Pipeline&) = delete;
   Pipeline& operator=(const Pipeline&) = delete;
 
-  // Views in `result` stay valid until the next run.
+  // `out` and `result` must not be null (a null one is kInvalidArgument). Views in `result` stay
+  // valid until the next run. Give each language input as a vector or a text, not both. On
+  // kDeadlineExceeded (either budget, see deadline_met) `result` is complete; on any other error
+  // it is unspecified. A non-finite network output (inputs far outside any trained range) is an
+  // error, never a result.
   Status run(const FrameInputs& inputs, FrameResult* result);
   const Session& session() const;
 

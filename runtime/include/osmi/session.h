@@ -1,7 +1,8 @@
 // One inference context over a loaded Model: owns (or borrows) one activation arena sized by the
 // frozen memory plan, binds inputs/outputs by name and runs the op list. Session::run performs
 // no heap allocation. A Session is not thread-safe; use one Session per thread (they may share a
-// Model).
+// Model). A run() while another run of the same Session is in progress returns kInvalidArgument
+// instead of racing on the arena. The Model must outlive its Sessions (model.h).
 //
 // Memory: the arena (Model::arena_bytes(), planned by the converter with each op's scratch sized
 // for one thread) plus, allocated once at create and reported by extra_scratch_bytes() /
@@ -46,7 +47,8 @@ struct SessionOptions {
   // at once (lowest CPU use, a wake-up latency per parallel region).
   int spin_us = 50;
   // Pin the pool's worker i to CPU first_cpu + i (kernels ThreadPoolOptions); the calling
-  // thread is not touched (pin it yourself, e.g. to first_cpu).
+  // thread is not touched (pin it yourself, e.g. to first_cpu). A hint: a CPU the process may not
+  // run on (absent, outside its affinity mask) leaves that worker unpinned, without an error.
   bool pin_threads = false;
   int first_cpu = 0;
   // Flush denormals to zero (FTZ/DAZ) on the calling thread while run() executes (the previous
