@@ -516,7 +516,9 @@ TEST(Loader, RewritingTheLoadedPathLeavesTheLoadedModelIntact) {
 // model.h: the Model must outlive its Sessions. Destroying it first stops the process with a
 // message, instead of the use-after-free it would be.
 TEST(LoaderDeathTest, DestroyingAModelBeforeItsSessionAbortsWithAMessage) {
-  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  // "fast" (fork only): "threadsafe" re-executes the binary, which fails under qemu-user (cross
+  // stages). The statement's Session has threads = 1, so no pool thread exists at the fork.
+  GTEST_FLAG_SET(death_test_style, "fast");
   EXPECT_DEATH(
       {
         LoadedImage li = load_image(chain_builder().finish());
