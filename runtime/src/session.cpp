@@ -123,6 +123,11 @@ Status Session::create(const Model& model, const SessionOptions& options,
   if (!(options.budget_ms >= 0) || !std::isfinite(options.budget_ms)) {
     return Status(StatusCode::kInvalidArgument, "budget_ms must be a finite number >= 0");
   }
+  if (options.arena_size && !options.arena)
+    return Status(StatusCode::kInvalidArgument, "arena_size is set but arena is null (give both, or neither)");
+  if (options.cuda_precision != CudaPrecision::kTf32 && options.cuda_precision != CudaPrecision::kFp32)
+    return Status(StatusCode::kInvalidArgument, "cuda_precision " + std::to_string(int(options.cuda_precision)) +
+                                                    " is not a CudaPrecision");
   if (options.reference_kernels && options.threads > 1) {
     return Status(StatusCode::kInvalidArgument,
                   "reference_kernels are single-threaded; use threads = 1 (got " +

@@ -291,6 +291,14 @@ TEST(Session, CallerArenaTooSmallMisalignedAndExact) {
   EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(st.message(), "caller arena is not 64-byte aligned");
 
+  // A size without a buffer was silently ignored (the Session allocated its own).
+  o.arena = nullptr;
+  EXPECT_EQ(Session::create(*li.model, o, &s).message(), "arena_size is set but arena is null (give both, or neither)");
+  o.arena_size = 0;
+  o.cuda_precision = static_cast<CudaPrecision>(9);
+  EXPECT_EQ(Session::create(*li.model, o, &s).message(), "cuda_precision 9 is not a CudaPrecision");
+  o.cuda_precision = CudaPrecision::kTf32;
+
   o.arena = buf;
   o.arena_size = need;
   st = Session::create(*li.model, o, &s);
