@@ -43,7 +43,18 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/osmiConfig.cmake ${CMAKE_CURRENT_BINAR
 
 # pkg-config, for a robot's Makefile / Bazel / colcon-without-CMake build. Static libraries, so
 # the dependencies go in Libs itself (the CUDA runtime too, when the build has the CUDA backend).
-file(RELATIVE_PATH OSMI_PC_PREFIX_FROM_PCDIR /p/${CMAKE_INSTALL_LIBDIR}/pkgconfig /p)
+# Relative to the .pc's own directory (relocatable); an absolute libdir/includedir (e.g.
+# -DCMAKE_INSTALL_LIBDIR=/usr/lib64) cannot be, so the file then names the install paths as given.
+if(IS_ABSOLUTE "${CMAKE_INSTALL_LIBDIR}" OR IS_ABSOLUTE "${CMAKE_INSTALL_INCLUDEDIR}")
+  set(OSMI_PC_PREFIX "${CMAKE_INSTALL_PREFIX}")
+  set(OSMI_PC_LIBDIR "${CMAKE_INSTALL_FULL_LIBDIR}")
+  set(OSMI_PC_INCLUDEDIR "${CMAKE_INSTALL_FULL_INCLUDEDIR}")
+else()
+  file(RELATIVE_PATH osmi_pc_up /p/${CMAKE_INSTALL_LIBDIR}/pkgconfig /p)
+  set(OSMI_PC_PREFIX "\${pcfiledir}/${osmi_pc_up}")
+  set(OSMI_PC_LIBDIR "\${prefix}/${CMAKE_INSTALL_LIBDIR}")
+  set(OSMI_PC_INCLUDEDIR "\${prefix}/${CMAKE_INSTALL_INCLUDEDIR}")
+endif()
 set(OSMI_PC_EXTRA_LIBS "")
 if(OSMI_CUDA)
   set(OSMI_PC_EXTRA_LIBS " -L${CUDAToolkit_LIBRARY_DIR} -lcudart_static -ldl -lrt")

@@ -52,6 +52,10 @@ Status load_darknet_buffer(const unsigned char* data, size_t size, const std::st
     for (size_t i = 0; i < need; ++i)
       if (!std::isfinite(v[i]))
         return bad("non-finite value in conv " + std::to_string(loaded) + " (" + m.path + ")");
+    for (size_t i = 3 * co; i < 4 * co; ++i)  // a variance: a wrong file's bytes often are not one
+      if (v[i] < 0)
+        return bad("negative running_var in conv " + std::to_string(loaded) + " (" + m.path +
+                   "): not a Darknet weights file for this config?");
     const float* p = v.data();
     const char* bn_keys[] = {".bn.bias", ".bn.weight", ".bn.running_mean", ".bn.running_var"};
     for (const char* key : bn_keys) {
@@ -62,6 +66,10 @@ Status load_darknet_buffer(const unsigned char* data, size_t size, const std::st
     pos += need;
     ++loaded;
   }
+  // Allowed by §7's "ends early" rule, but a file that covers nothing is almost surely not the
+  // file that was meant (an HTML error page saved by wget, a safetensors file, ...).
+  if (loaded == 0)
+    return bad("covers no conv of " + encoder + " (" + std::to_string(size) + " bytes): not a Darknet weights file for this config?");
   if (convs_loaded) *convs_loaded = loaded;
   return Status::Ok();
 }

@@ -10,12 +10,14 @@
 
 namespace osmi::convert {
 
-// Header: int32 major, minor, revision, then `seen` as int64 if (major*10 + minor) >= 2 (and both
-// < 1000), else int32; a negative or >= 1000 major/minor is an unknown version. Body: float32 up to
+// Header: int32 major, minor, revision, then `seen` as int64 if (major*10 + minor) >= 2 and
+// major, minor < 1000, else int32 (darknet's rule, for every version triple). Body: float32 up to
 // EOF; per conv in §7 walk order: bn.bias, bn.weight, bn.running_mean, bn.running_var (Cout each),
-// then conv.weight [Cout][Cin][k][k]. A file that ends before the backbone convs (modules 0..10)
-// are complete is an error; convs after them that the file does not fully cover keep the values
-// already in `weights`; trailing floats are ignored. `convs_loaded` (nullable) gets the count.
+// then conv.weight [Cout][Cin][k][k]. A file that ends early loads the convs it holds in full; the
+// conv it ends inside and all later ones keep the values already in `weights` (§7); trailing
+// floats are ignored. Errors: a file too short for its header, one that covers no conv at all,
+// a non-finite value, a negative running_var (neither is a Darknet file for this config).
+// `convs_loaded` (nullable) gets the count.
 Status load_darknet_weights(const std::string& path, const graph::ModelConfig& config,
                             const std::string& encoder, graph::WeightMap* weights,
                             int* convs_loaded);

@@ -116,10 +116,16 @@ def read_weights(path: str, cfg: Config, encoder: str = "sbae.vis_enc_img") -> D
         if not np.all(np.isfinite(v)):
             raise DarknetError(f"{path}: non-finite value in conv {i} ({c.path})")
         co = c.cout
+        if np.any(v[3 * co:4 * co] < 0):
+            raise DarknetError(f"{path}: negative running_var in conv {i} ({c.path}): "
+                               "not a Darknet weights file for this config?")
         for j, key in enumerate(("bn.bias", "bn.weight", "bn.running_mean", "bn.running_var")):
             out[f"{c.path}.{key}"] = v[j * co:(j + 1) * co].copy()
         out[f"{c.path}.conv.weight"] = v[4 * co:].reshape(co, c.cin, c.k, c.k).copy()
         pos += need
+    if not out:
+        raise DarknetError(f"{path}: covers no conv of {encoder} ({len(data)} bytes): "
+                           "not a Darknet weights file for this config?")
     return out
 
 

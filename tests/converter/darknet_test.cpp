@@ -118,8 +118,15 @@ TEST_F(DarknetTest, ShortFileLoadsTheConvsItCoversAndKeepsTheRest) {
     EXPECT_EQ(weights_.at(convs_[i].path + ".bn.bias").front(), -7.f) << convs_[i].path;
     EXPECT_EQ(weights_.at(convs_[i].path + ".conv.weight").front(), -7.f) << convs_[i].path;
   }
-  ASSERT_TRUE(load(header(0, 2, 0, true), &loaded).ok());  // a bare header covers nothing
-  EXPECT_EQ(loaded, 0);
+  // A file that covers no conv at all is not the file that was meant.
+  EXPECT_EQ(load(header(0, 2, 0, true), &loaded).message(),
+            "d.weights: covers no conv of sbae.vis_enc_img (20 bytes): not a Darknet weights file for this config?");
+  std::vector<unsigned char> neg = header(0, 2, 0, true);
+  std::vector<unsigned char> nb = body(convs_, 1, 0);
+  const float minus = -1.f;
+  std::memcpy(nb.data() + 4 * (3 * convs_[0].cout), &minus, 4);  // conv 0's first running_var
+  neg.insert(neg.end(), nb.begin(), nb.end());
+  EXPECT_EQ(load(neg, nullptr).message().rfind("d.weights: negative running_var in conv 0 (", 0), 0u);
   EXPECT_EQ(load({1, 2, 3}, nullptr).message(), "d.weights: too short for a Darknet header (3 bytes)");
   std::vector<unsigned char> cut = header(0, 2, 0, true);
   cut.resize(18);  // the version says int64 `seen`, the file ends inside it

@@ -25,7 +25,7 @@ for lib in osmi_runtime osmi_kernels; do
   [ -n "$(find "$prefix" -name "lib$lib.a" -print -quit)" ] || fail "missing lib$lib.a"
 done
 # Relocatable: nothing in the package may name the source tree, the build tree or the staging path.
-if grep -rlF -e "$src" -e "$build" -e "$work/staged" "$(dirname "$config")"; then
+if grep -rlF -e "$src" -e "$build" -e "$work/staged" "$(dirname "$config")" "$(find "$prefix" -name osmi.pc)"; then
   fail "the installed CMake package names a build-time path (files above)"
 fi
 # Build-only headers stay out of the install.
@@ -47,7 +47,7 @@ if cmake -S "$src/tests/install/consumer" -B "$work/consumer_v" "${where[@]}" \
      >"$work/consumer_v.log" 2>&1; then
   fail "find_package(osmi 0.2) accepted this package"
 fi
-grep -q 'not compatible\|Could not find a configuration file\|version' "$work/consumer_v.log" || fail "version refusal without a reason"
+grep -q 'requested version "0.2"' "$work/consumer_v.log" || fail "version refusal without the version reason"
 
 # pkg-config (no CMake): the example built from the moved prefix's osmi.pc alone, with the
 # consumer's compiler and flags (natively only: a cross pkg-config setup is the user's sysroot's).

@@ -7,6 +7,8 @@
 
 #include <atomic>
 #include <thread>
+#include <condition_variable>
+#include <mutex>
 #include <cmath>
 #include <cstring>
 #include <unistd.h>
@@ -151,6 +153,36 @@ TEST(Pipeline, RejectsBadInputsWithNames) {
 
 using osmi::test::CallersEmbedder;
 
+// An embedder that parks the run inside it until released, to make two runs overlap for certain.
+class BlockingEmbedder final : public osmi::TextEmbedder {
+ public:
+  explicit BlockingEmbedder(int dim) : inner_(dim) {}
+  const char* name() const override { return "blocking-test-embedder"; }
+  int dim() const override { return inner_.dim(); }
+  osmi::Status embed(std::string_view text, float* out) const override {
+    std::unique_lock<std::mutex> lock(mu_);
+    entered_ = true;
+    cv_.notify_all();
+    cv_.wait(lock, [&] { return released_; });
+    return inner_.embed(text, out);
+  }
+  void wait_entered() {
+    std::unique_lock<std::mutex> lock(mu_);
+    cv_.wait(lock, [&] { return entered_; });
+  }
+  void release() {
+    std::lock_guard<std::mutex> lock(mu_);
+    released_ = true;
+    cv_.notify_all();
+  }
+
+ private:
+  CallersEmbedder inner_;
+  mutable std::mutex mu_;
+  mutable std::condition_variable cv_;
+  mutable bool entered_ = false, released_ = false;
+};
+
 TEST(Pipeline, InstructionTextGoesThroughTheEmbedder) {
   Fixture& f = tiny();
   const int d = osmi::model_inputs(*f.model).d_llp;
@@ -220,30 +252,28 @@ TEST(Pipeline, MisuseIsAStatusNotACrashOrASilentAnswer) {
   ASSERT_NE(r.vertices_px, nullptr);  // session.h: the outputs are still written
   EXPECT_EQ(r.num_vertices, mi.n_vertices);
 
-  // Two threads on one Pipeline: whichever comes second is refused, never a mixed answer.
+  // Two threads on one Pipeline, overlapping for certain: the first run blocks inside its text
+  // embedder until the second has been tried, and the second must be refused, not mixed in.
+  BlockingEmbedder gate(mi.d_llp);
   po = {};
+  po.text_embedder = &gate;
   ASSERT_TRUE(osmi::Pipeline::create(*f.model, po, &p).ok());
-  std::vector<float> want;
-  ASSERT_TRUE(p->run(in, &r).ok());
-  want.assign(r.vertices_normalized, r.vertices_normalized + 2 * r.num_vertices);
-  std::atomic<int> refused{0}, wrong{0};
-  auto worker = [&] {
+  in = inputs(f, &img, &seg);
+  in.h_llp = nullptr;
+  in.instruction = "bring the cup";
+  osmi::Status first;
+  std::thread t([&] {
     osmi::FrameResult mine;
-    for (int i = 0; i < 200; ++i) {
-      osmi::Status st = p->run(in, &mine);
-      if (!st.ok()) {
-        refused += st.message().find("in progress") != std::string::npos;
-        continue;
-      }
-    }
-  };
-  std::thread a(worker), b(worker);
-  a.join();
-  b.join();
-  ASSERT_TRUE(p->run(in, &r).ok());
-  for (int i = 0; i < 2 * r.num_vertices; ++i) wrong += r.vertices_normalized[i] != want[i];
-  EXPECT_EQ(wrong.load(), 0);
-  RecordProperty("concurrent_runs_refused", refused.load());
+    first = p->run(in, &mine);
+  });
+  gate.wait_entered();
+  osmi::FrameInputs other = inputs(f, &img, &seg);
+  s = p->run(other, &r);
+  gate.release();
+  t.join();
+  EXPECT_EQ(s.message(), "Pipeline::run called while another run of this Pipeline is in progress (one Pipeline per thread)");
+  EXPECT_TRUE(first.ok()) << first.message();
+  EXPECT_TRUE(p->run(other, &r).ok());  // and the guard is released after a run
 }
 
 TEST(ImageResize, IdentityIsExactPreprocessing) {

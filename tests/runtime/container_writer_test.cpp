@@ -2,6 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <dirent.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -57,11 +61,41 @@ TEST(ContainerWriter, FileEqualsInMemoryImage) {
   std::remove(path.c_str());
 }
 
+// Rewriting keeps a symlink at the path (its target is replaced) and the old file's mode, and
+// leaves no temporary file behind.
+TEST(ContainerWriter, RewriteFollowsASymlinkAndKeepsTheMode) {
+  const std::string dir = testing::TempDir() + "/osmi_writer_link_" + std::to_string(::getpid());
+  ::mkdir(dir.c_str(), 0700);
+  const std::string real = dir + "/v3.osmi", link = dir + "/current.osmi";
+  std::vector<uint8_t> fb(16, 1), fb2(32, 2);
+  ASSERT_TRUE(osmi::write_container(real, fb.data(), fb.size(), nullptr, 0).ok());
+  ASSERT_EQ(::chmod(real.c_str(), 0640), 0);
+  ASSERT_EQ(::symlink("v3.osmi", link.c_str()), 0);
+  ASSERT_TRUE(osmi::write_container(link, fb2.data(), fb2.size(), nullptr, 0).ok());
+  struct stat st;
+  ASSERT_EQ(::lstat(link.c_str(), &st), 0);
+  EXPECT_TRUE(S_ISLNK(st.st_mode));
+  ASSERT_EQ(::stat(real.c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 07777, 0640u);
+  std::ifstream f(real, std::ios::binary);
+  std::vector<uint8_t> on_disk((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(on_disk, osmi::build_container(fb2.data(), fb2.size(), nullptr, 0));
+  int entries = 0;
+  if (DIR* d = ::opendir(dir.c_str())) {
+    while (const dirent* e = ::readdir(d)) entries += e->d_name[0] != '.';
+    ::closedir(d);
+  }
+  EXPECT_EQ(entries, 2);  // v3.osmi and the link: no leftover temporary
+  std::remove(link.c_str());
+  std::remove(real.c_str());
+  ::rmdir(dir.c_str());
+}
+
 TEST(ContainerWriter, UnwritablePathIsIoError) {
   uint8_t fb[8] = {};
   const osmi::Status s = osmi::write_container("/nonexistent-dir/x.osmi", fb, 8, nullptr, 0);
   EXPECT_EQ(s.code(), osmi::StatusCode::kIoError);
-  EXPECT_NE(s.message().find("/nonexistent-dir/x.osmi"), std::string::npos) << s.message();
+  EXPECT_EQ(s.message().rfind("cannot write '/nonexistent-dir/x.osmi': ", 0), 0u) << s.message();
 }
 
 }  // namespace

@@ -264,7 +264,10 @@ Status read_ply_nearest(const std::string& path, const double camera[3], size_t 
           for (int a = 0; a < 3; ++a) {
             if (!std::isfinite(vals[a]) || std::fabs(vals[a]) > 3.0e38)
               return bad(path, "vertex " + std::to_string(r) + " has a non-finite coordinate");
-            xyz[3 * r + a] = vals[a];
+            // The declared type's value, as the binary path reads it: ASCII "0.1" of a float
+            // property is the float 0.1f, so ASCII and binary copies of a cloud select alike.
+            const PType type = V.props[xyz_cols[a]].type;
+            xyz[3 * r + a] = type == PType::F32 ? double(static_cast<float>(vals[a])) : vals[a];
           }
           cur.skip_line();
         } else {
