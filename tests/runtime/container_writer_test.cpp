@@ -1,3 +1,6 @@
+// readdir on a 32-bit target (armhf, under qemu on a 64-bit host's file system) fails with
+// EOVERFLOW unless it is the 64-bit-offset variant.
+#define _FILE_OFFSET_BITS 64
 #include "osmi/container_writer.h"
 
 #include <gtest/gtest.h>
