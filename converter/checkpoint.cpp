@@ -82,7 +82,7 @@ Status read_checkpoint(const st::File& file, const graph::ModelConfig& config,
       // Spec §6.3: unknown keys are rejected "except *.num_batches_tracked, which is optional".
       // On a ConvModule's BN it must be §6.1's int64 scalar; elsewhere it is ignored whatever it is.
       static const std::string kNbt = ".num_batches_tracked";
-      const bool nbt = name.size() > kNbt.size() && name.compare(name.size() - kNbt.size(), kNbt.size(), kNbt) == 0;
+      const bool nbt = name.size() > kNbt.size() && name.ends_with(kNbt);
       if (!graph::is_optional_key(config, name)) {
         if (!nbt) unexpected.push_back("unexpected " + name);
       } else if (view.dtype != st::DType::I64 || view.numel() != 1 || view.shape.size() > 1) {

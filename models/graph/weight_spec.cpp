@@ -126,9 +126,7 @@ std::vector<WeightSpec> expected_weights(const ModelConfig& c) {
 
 bool is_optional_key(const ModelConfig& c, const std::string& name) {
   static const std::string kSuffix = ".bn.num_batches_tracked";
-  if (name.size() <= kSuffix.size() ||
-      name.compare(name.size() - kSuffix.size(), kSuffix.size(), kSuffix) != 0)
-    return false;
+  if (name.size() <= kSuffix.size() || !name.ends_with(kSuffix)) return false;
   const std::string path = name.substr(0, name.size() - kSuffix.size());
   std::vector<ConvModuleSpec> all = darknet_convs(c, "sbae.vis_enc_img");
   auto append = [&](std::vector<ConvModuleSpec> v) { all.insert(all.end(), v.begin(), v.end()); };

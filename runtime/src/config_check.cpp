@@ -25,12 +25,6 @@ const fb::Tensor* find_io(const fb::Model& m, const flatbuffers::Vector<int32_t>
   return nullptr;
 }
 
-std::string shape_str(const std::vector<int64_t>& s) {
-  std::string out = "[";
-  for (size_t i = 0; i < s.size(); ++i) out += (i ? "," : "") + std::to_string(s[i]);
-  return out + "]";
-}
-
 // The graph input or output `name` must exist (when `required`) with exactly `want` as its shape.
 Status expect_io(const fb::Model& m, bool output, const char* name, bool required,
                  const std::vector<int64_t>& want) {
@@ -40,8 +34,8 @@ Status expect_io(const fb::Model& m, bool output, const char* name, bool require
   std::vector<int64_t> got;
   if (t->shape()) got.assign(t->shape()->begin(), t->shape()->end());
   if (got != want)
-    return bad(std::string(output ? "output" : "input") + " '" + name + "' has shape " + shape_str(got) +
-               ", the config says " + shape_str(want));
+    return bad(std::string(output ? "output" : "input") + " '" + name + "' has shape " + shape_text(got) +
+               ", the config says " + shape_text(want));
   return Status::Ok();
 }
 
