@@ -5,7 +5,11 @@ and bench/sinkhorn_bench.py (POT) on this machine in interleaved rounds (ours, p
 peer, ...), so that slow drifts of a shared machine's load hit both sides alike, and reports
 the median over rounds; then writes the ratio tables and the issue-4 target checks.
 
-Usage: bench/attention_report.py [--build build/simd-attn] [--reps 5] [--min-time 0.5]
+Usage: bench/attention_report.py [--build build/simd-attn] [--reps 5] [--min-time 0.5] [--name attention]
+--name writes bench/results/NAME.md / NAME.json (another host's run, e.g. attention_zen5, leaves the
+reference machine's report alone; attention_notes.md is appended to the reference report only).
+An inherited OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE is dropped so PyTorch's OpenBLAS picks its own
+kernels for this CPU (bench/openblas_env.sh says why).
 """
 import argparse
 import json
@@ -59,7 +63,12 @@ def main():
     ap.add_argument("--build", default=os.path.join(ROOT, "build", "simd-attn"))
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--min-time", type=float, default=0.5)
+    ap.add_argument("--name", default="attention")
     args = ap.parse_args()
+    for v in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE"):
+        os.environ.pop(v, None)
+    if os.environ.get("OSMI_BENCH_OPENBLAS_CORETYPE"):
+        os.environ["OPENBLAS_CORETYPE"] = os.environ["OSMI_BENCH_OPENBLAS_CORETYPE"]
     commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"],
                             capture_output=True, text=True).stdout.strip()
     dirty = subprocess.run(["git", "-C", ROOT, "status", "--porcelain", "kernels", "bench"],
@@ -153,13 +162,13 @@ def main():
               f"* Sinkhorn 10x10 f64 >= 200x POT: {pot['median_us'] / best:.0f}x "
               f"({'met' if pot['median_us'] / best >= 200 else 'MISSED'}); >= 3x scalar reference: "
               f"{ref_us / best:.1f}x ({'met' if ref_us / best >= 3 else 'MISSED'}).", ""]
-    out = os.path.join(ROOT, "bench", "results", "attention.md")
+    out = os.path.join(ROOT, "bench", "results", args.name + ".md")
     notes = os.path.join(ROOT, "bench", "results", "attention_notes.md")
     with open(out, "w") as f:
         f.write("\n".join(lines) + "\n")
-        if os.path.exists(notes):
+        if args.name == "attention" and os.path.exists(notes):
             f.write("\n" + open(notes).read())
-    with open(os.path.join(ROOT, "bench", "results", "attention.json"), "w") as f:
+    with open(os.path.join(ROOT, "bench", "results", args.name + ".json"), "w") as f:
         json.dump({"commit": commit, "machine": machine(), "peaks": peaks,
                    "attention": {k: ms(v) for k, v in att.items()},
                    "sinkhorn_us": {k: ms(v) * 1e3 for k, v in sk.items()}, "torch": torch_res, "pot": pot},

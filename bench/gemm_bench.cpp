@@ -25,6 +25,7 @@
 #include "peers/eigen_peer.h"
 
 extern "C" void openblas_set_num_threads(int);
+extern "C" char* openblas_get_corename(void);
 
 namespace k = osmi::kernels;
 
@@ -142,6 +143,10 @@ int main(int argc, char** argv) {
   benchmark::AddCustomContext("fma_peak_avx512_gflops_1core", std::to_string(g_peak_avx512));
   benchmark::AddCustomContext("fma_peak_avx2_gflops_1core", std::to_string(g_peak_avx2));
   benchmark::AddCustomContext("eigen_simd", osmi::bench::eigen_simd());
+  // Which kernels OpenBLAS's DYNAMIC_ARCH picked (an inherited OPENBLAS_CORETYPE overrides its
+  // detection; bench/openblas_env.sh): the reports show it next to the peer's numbers.
+  benchmark::AddCustomContext("openblas_core", openblas_get_corename());
+  std::fprintf(stderr, "openblas core: %s\n", openblas_get_corename());
   if (has512)
     std::fprintf(stderr, "measured single-core FMA peak: avx512 %.1f GFLOP/s, avx2 %.1f GFLOP/s\n",
                  g_peak_avx512, g_peak_avx2);

@@ -13,7 +13,12 @@ channels-last memory format, oneDNN's preferred convolution layout) and `frozen`
 folds BN into the convs and pre-packs oneDNN weights). Each variant is warmed up (2 runs), then
 timed for `--runs` runs; the median is reported in ms.
 
-Usage: model_peer.py --checkpoint paper.safetensors [--threads 1,2] [--runs 5] [--json out.json]
+`--part backbone` times the image DarkNet's modules 0-10 alone (the 52 Darknet-53 convs that
+bench/conv_bench.cpp's backbone rows chain, residual adds included) on `img`, the peer of the
+issue's "backbone >= 1.4x PyTorch" target; the checkpoint's weights are used the same way.
+
+Usage: model_peer.py --checkpoint paper.safetensors [--part model|backbone] [--threads 1,2] [--runs 5]
+                     [--json out.json]
 """
 import argparse
 import json
@@ -36,7 +41,23 @@ def inputs_for(cfg, torch):
     return x
 
 
-def run_child(checkpoint, threads, runs, variants):
+def module_for(model, part, torch):
+    """The module to time and its input names: the whole model, or the image DarkNet-53 body."""
+    if part == "model":
+        return model, model.input_names()
+
+    class Backbone(torch.nn.Module):  # modules 0-10: Darknet-53 without the YOLOv3 head convs
+        def __init__(self, convs):
+            super().__init__()
+            self.convs = torch.nn.Sequential(*convs)
+
+        def forward(self, img):
+            return self.convs(img)
+
+    return Backbone(model.sbae.vis_enc_img.darknet[:11]).eval(), ["img"]
+
+
+def run_child(checkpoint, threads, runs, variants, part="model"):
     import warnings
 
     import torch
@@ -47,7 +68,7 @@ def run_child(checkpoint, threads, runs, variants):
     torch.set_num_threads(threads)
     cfg, model = load_checkpoint(checkpoint)
     model.eval()
-    names = model.input_names()
+    model, names = module_for(model, part, torch)
     base = inputs_for(cfg, torch)
     out = []
     for variant in variants:
@@ -89,7 +110,7 @@ def run_child(checkpoint, threads, runs, variants):
                 if i >= 2:
                     times.append(dt)
         times.sort()
-        out.append({"variant": variant, "threads": threads, "runs": runs, "median_ms": 1e3 * times[len(times) // 2],
+        out.append({"variant": variant, "part": part, "threads": threads, "runs": runs, "median_ms": 1e3 * times[len(times) // 2],
                     "min_ms": 1e3 * times[0], "out_shape": list(y.shape), "note": note})
         print(f"pytorch {variant:<13} threads {threads}: median {out[-1]['median_ms']:.1f} ms "
               f"(min {out[-1]['min_ms']:.1f}, {runs} runs)", file=sys.stderr, flush=True)
@@ -102,23 +123,25 @@ def main():
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--variants", default="eager,channels_last,frozen")
+    ap.add_argument("--part", choices=("model", "backbone"), default="model")
     ap.add_argument("--json")
     ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
     variants = args.variants.split(",")
     if args.child:
-        print(json.dumps(run_child(args.checkpoint, args.child, args.runs, variants)))
+        print(json.dumps(run_child(args.checkpoint, args.child, args.runs, variants, args.part)))
         return 0
     rows = []
     for t in (int(v) for v in args.threads.split(",")):
         env = dict(os.environ, OPENBLAS_NUM_THREADS=str(t), OMP_NUM_THREADS=str(t), MKL_NUM_THREADS=str(t),
                    OMP_WAIT_POLICY="PASSIVE")
         res = subprocess.run([sys.executable, os.path.abspath(__file__), "--checkpoint", args.checkpoint,
-                              "--child", str(t), "--runs", str(args.runs), "--variants", args.variants],
+                              "--child", str(t), "--runs", str(args.runs), "--variants", args.variants,
+                              "--part", args.part],
                              env=env, stdout=subprocess.PIPE, check=True, text=True)
         rows += json.loads(res.stdout.strip().splitlines()[-1])
     import torch
-    doc = {"torch": torch.__version__, "rows": rows}
+    doc = {"torch": torch.__version__, "part": args.part, "rows": rows}
     text = json.dumps(doc, indent=1)
     if args.json:
         with open(args.json, "w") as f:

@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
 """Turns the Google Benchmark JSON of gemm_bench / conv_bench into bench/results/kernels.md.
 
-Usage: report_kernels.py OUT.md OUT.json GEMM.json CONV.json
+Usage: report_kernels.py OUT.md OUT.json GEMM.json CONV.json [TORCH_BACKBONE.json]
+
+TORCH_BACKBONE.json (bench/model_peer.py --part backbone) adds PyTorch to the backbone table: per
+thread count its fastest variant's fastest run, as a rate over the same backbone FLOPs.
 
 Rates are per-repetition maxima of GFLOP/s computed from *CPU time* of the timing thread when
 threads == 1 (time slices lost to other processes on a shared machine do not count) and from
@@ -49,6 +52,27 @@ def rates(doc):
         best, peak, count = out.get(name, (0.0, peak1 * threads, b.get("count", 1)))
         out[name] = (max(best, g), peak, count)
     return out
+
+
+def add_torch_backbone(rc, conv, torch_doc):
+    """Adds backbone/pytorch/SHAPE/threads:N to rc from model_peer.py's rows. The FLOPs are the
+    backbone rows' own (GFLOPS x real time of conv_bench's ours row at that thread count)."""
+    flops = {}
+    for b in conv["benchmarks"]:
+        if b.get("run_type") == "aggregate" or not b["name"].startswith("backbone/ours_"):
+            continue
+        name = b["name"].split("/real_time")[0]
+        _, _, shape, t = split(name)
+        scale = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[b.get("time_unit", "ns")]
+        flops[t] = (shape, b["GFLOPS"] * 1e9 * b["real_time"] * scale, b["peak_GFLOPS"])
+    best = {}
+    for row in torch_doc["rows"]:
+        t = int(row["threads"])
+        best[t] = min(best.get(t, float("inf")), float(row["min_ms"]))
+    for t, ms in best.items():
+        if t in flops:
+            shape, f, peak = flops[t]
+            rc[f"backbone/pytorch/{shape}/threads:{t}"] = (f / (ms * 1e-3) / 1e9, peak, 1)
 
 
 def split(name):
@@ -120,12 +144,15 @@ def probe_table(r, isa):
 
 def main():
     out_md, out_json, gemm_path, conv_path = sys.argv[1:5]
+    torch_backbone = load(sys.argv[5]) if len(sys.argv) > 5 else None
     gemm, conv = load(gemm_path), load(conv_path)
     # run_kernels.sh records its choice in the context (--benchmark_context).
     interleaved = all(d["context"].get("osmi_random_interleaving") == "true" for d in (gemm, conv))
     for isa in PEAK:
         PEAK[isa] = max(float(d["context"].get(f"fma_peak_{isa}_gflops_1core", 0)) for d in (gemm, conv))
     rg, rc = rates(gemm), rates(conv)
+    if torch_backbone:
+        add_torch_backbone(rc, conv, torch_backbone)
     # gemm_bench registers ours_avx512 only where the CPU has AVX-512.
     isa = "avx512" if any("/ours_avx512/" in n for n in rg) else "avx2"
     ctx = gemm["context"]
@@ -155,7 +182,8 @@ def main():
            f"AVX2 {PEAK['avx2']:.1f} GFLOP/s (this CPU has no AVX-512: `ours` is the AVX2 path, and every "
            f"peer runs its AVX2 code); ")
         + 
-        f"Eigen SIMD: {ctx.get('eigen_simd', '?')}",
+        f"Eigen SIMD: {ctx.get('eigen_simd', '?')}; OpenBLAS kernels: {ctx.get('openblas_core', '?')} "
+        "(its own choice for this CPU: `bench/openblas_env.sh` drops an inherited OPENBLAS_CORETYPE)",
         "- GF/s = best repetition; 1 thread from thread CPU time, 2 threads from wall time. "
         + ("Repetitions ran in random interleaved order (`--benchmark_enable_random_interleaving`), so the "
            "implementations in a row were sampled across the same stretch of time. "
@@ -187,10 +215,16 @@ def main():
                "runs at 1/ratio of the in-cache rate); where it grows from 1 to 2 threads, memory takes part "
                "of the second core's gain.", ""]
         md += [t, ""]
-    md += ["## Darknet-53 backbone (52 convs, 480×640), ours vs OpenCV DNN readNetFromDarknet", "",
+    bpeers = ["opencv"] + (["pytorch"] if torch_backbone else [])
+    md += ["## Darknet-53 backbone (52 convs, 480×640), ours vs OpenCV DNN readNetFromDarknet"
+           + (" and PyTorch" if torch_backbone else ""), "",
            "`winograd`: every Winograd conv as F(2×2, 3×3); `winograd4`: as the runtime runs them by "
-           "default, F(4×4, 3×3) on the stride-1 maps from 30×40 up.", ""]
-    t, brows = table(rc, "backbone", ["opencv"], isa, wino=True)
+           "default, F(4×4, 3×3) on the stride-1 maps from 30×40 up."
+           + (f" `pytorch`: PyTorch {torch_backbone.get('torch', '?')} CPU on the same 52 convs of the "
+              "models/ reference (bench/model_peer.py --part backbone, paper checkpoint), the fastest run of "
+              "its fastest variant (eager, channels-last, jit-frozen channels-last) per thread count, as a "
+              "rate over the same FLOPs." if torch_backbone else ""), ""]
+    t, brows = table(rc, "backbone", bpeers, isa, wino=True)
     md += [t, ""]
     with open(out_md, "w") as f:
         f.write("\n".join(md) + "\n")
@@ -199,7 +233,8 @@ def main():
                    "gemm": {f"{k[0]}/t{k[1]}": v for k, v in grows.items()},
                    "conv": {f"{k[0]}/t{k[1]}": v for k, v in crows.items()},
                    "backbone": {f"{k[0]}/t{k[1]}": v for k, v in brows.items()},
-                   "probe": {f"{k[0]}@{k[1]}/t{k[2]}": v for k, v in prows.items()}}, f, indent=1)
+                   "probe": {f"{k[0]}@{k[1]}/t{k[2]}": v for k, v in prows.items()},
+                   "torch_backbone": torch_backbone}, f, indent=1)
 
 
 if __name__ == "__main__":

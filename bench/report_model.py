@@ -81,7 +81,11 @@ def main():
                              capture_output=True, text=True).stdout.strip()
     except OSError:
         cpu = "?"
-    doc = {"config": a.config, "macs": macs, "peak_gflops_1core": peak, "torch": torch_docs[0]["torch"], "cpu": cpu,
+    # The OpenBLAS kernels PyTorch's nn.Linear ran (gemm_bench's probe line, same environment:
+    # bench/openblas_env.sh lets OpenBLAS choose for the CPU).
+    cores = re.findall(r"^openblas core: (\S+)", text, re.M)
+    openblas_core = cores[0] if cores else "?"
+    doc = {"config": a.config, "openblas_core": openblas_core, "macs": macs, "peak_gflops_1core": peak, "torch": torch_docs[0]["torch"], "cpu": cpu,
            "loadavg_before": a.load[0], "loadavg_after": a.load[1], "rows": rows}
     with open(a.json, "w") as f:
         json.dump(doc, f, indent=1)
@@ -93,7 +97,8 @@ def main():
              + (f"AVX-512 {peak['avx512']:.1f}, " if "avx512" in peak else "no AVX-512 on this CPU, ")
              + f"AVX2 {peak['avx2']:.1f} GFLOP/s",
              f"- PyTorch {torch_docs[0]['torch']} CPU at its best (bench/model_peer.py): the fastest of eager, "
-             "channels-last and jit-frozen channels-last, OPENBLAS/OMP threads = thread count, OMP_WAIT_POLICY=PASSIVE",
+             "channels-last and jit-frozen channels-last, OPENBLAS/OMP threads = thread count, OMP_WAIT_POLICY=PASSIVE, "
+             f"OpenBLAS kernels {openblas_core}",
              "- latency: osmi p50 of `osmi bench` steady-state runs; PyTorch median of its timed runs; "
              "% peak = 2·MACs / latency / (threads × single-core peak)",
              f"- {max(r['rounds'] for r in rows)} alternating round(s) per thread count (osmi, then PyTorch, "

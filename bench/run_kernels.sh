@@ -21,6 +21,8 @@ trap 'rm -rf "$tmp"' EXIT
 # benchmark from the code; passive waiting stops idle OpenMP/OpenBLAS threads from spinning
 # against the next benchmark (and against ours).
 export OMP_WAIT_POLICY=PASSIVE
+. "$root/bench/openblas_env.sh"
+osmi_openblas_env
 # Random interleaving runs the repetitions of all benchmarks in a shuffled order instead of each
 # benchmark's back to back, so the implementations in a report row are sampled across the same
 # stretch of a shared host's drifting load (the report takes each one's best repetition).
@@ -32,8 +34,20 @@ common=(--benchmark_min_time="$min_time" --benchmark_repetitions="$reps" --bench
   ${OSMI_GEMM_FILTER:+--benchmark_filter="$OSMI_GEMM_FILTER"}
 "$build/bench/conv_bench" "${common[@]}" --benchmark_out="$tmp/conv.json" --benchmark_out_format=json \
   ${OSMI_CONV_FILTER:+--benchmark_filter="$OSMI_CONV_FILTER"}
+# PyTorch on the backbone's same 52 convs (the "backbone >= 1.4x PyTorch" peer), on the paper
+# checkpoint run_model.sh uses (made once, 1.1 GB, under out/bench). OSMI_BACKBONE_TORCH=0 skips it.
+torch_json=()
+if [ "${OSMI_BACKBONE_TORCH:-1}" = 1 ]; then
+  ck="$root/out/bench/paper.safetensors"
+  mkdir -p "$root/out/bench"
+  [ -f "$ck" ] || /usr/bin/python3 "$root/models/make_checkpoint.py" --config paper --seed 0 -o "$ck" >/dev/null
+  /usr/bin/python3 "$root/bench/model_peer.py" --part backbone --checkpoint "$ck" --threads 1,2 --runs 5 \
+    --json "$tmp/torch_backbone.json"
+  cp "$tmp/torch_backbone.json" "$out/${raw_prefix}backbone_torch_raw.json"
+  torch_json=("$tmp/torch_backbone.json")
+fi
 cp "$tmp/gemm.json" "$out/${raw_prefix}gemm_raw.json"
 cp "$tmp/conv.json" "$out/${raw_prefix}conv_raw.json"
 (cd "$root" && /usr/bin/python3 bench/report_kernels.py "$out/$name.md" "$out/$name.json" \
-  "$tmp/gemm.json" "$tmp/conv.json")
+  "$tmp/gemm.json" "$tmp/conv.json" "${torch_json[@]}")
 echo "wrote $out/$name.md"

@@ -24,6 +24,8 @@ model=out/bench/$CFG.osmi
 [ -f "$ck" ] || /usr/bin/python3 models/make_checkpoint.py --config "$CFG" --seed 0 -o "$ck" >/dev/null
 [ -f "$model" ] || "$B/converter/osmi-convert" --weights "$ck" -o "$model" >/dev/null
 export OMP_WAIT_POLICY=PASSIVE
+. bench/openblas_env.sh
+osmi_openblas_env
 load_before=$(cut -d' ' -f1-3 /proc/loadavg)
 "$B/bench/gemm_bench" --benchmark_filter='^$' > "$tmp/peak.txt" 2>&1 || true
 grep -q "measured single-core FMA peak" "$tmp/peak.txt" || { echo "run_model.sh: no FMA peak from gemm_bench" >&2; exit 1; }

@@ -160,7 +160,9 @@ constexpr UkTable with_gemv(UkTable t, GemvFn gemv, int panels) {
 
 #if OSMI_KERNELS_X86
 // Also the AVX-512 table's: per element the same FMA chain, and a one-row product is bound by
-// the weight stream, not by the vector width.
+// the weight stream, not by the vector width. Measured on Zen 5 (session 22, bench/README.md):
+// an AVX-512 GEMV (8 panels, one zmm chain each) ran level with this one from L2 (1x256x256,
+// 39-49 against 45-48 GFLOP/s) to L3 (1x2048x2048, 39-40 against 27-38), so it was not kept.
 void gemv_avx2(int kc, const float* a, const float* b, size_t b_panel, int panels, float* c);
 #endif
 

@@ -27,7 +27,7 @@ def context(interleaved):
 
 
 class ReportKernelsTest(unittest.TestCase):
-    def run_report(self, benchmarks, interleaved=True, conv=()):
+    def run_report(self, benchmarks, interleaved=True, conv=(), torch_backbone=None):
         with tempfile.TemporaryDirectory() as d:
             g, c = os.path.join(d, "g.json"), os.path.join(d, "c.json")
             with open(g, "w") as f:
@@ -35,7 +35,12 @@ class ReportKernelsTest(unittest.TestCase):
             with open(c, "w") as f:
                 json.dump({"context": context(interleaved), "benchmarks": list(conv)}, f)
             md, js = os.path.join(d, "r.md"), os.path.join(d, "r.json")
-            subprocess.run([sys.executable, os.path.join(BENCH, "report_kernels.py"), md, js, g, c],
+            extra = []
+            if torch_backbone is not None:
+                extra = [os.path.join(d, "t.json")]
+                with open(extra[0], "w") as f:
+                    json.dump(torch_backbone, f)
+            subprocess.run([sys.executable, os.path.join(BENCH, "report_kernels.py"), md, js, g, c, *extra],
                            check=True, cwd=ROOT, capture_output=True)
             with open(md) as f, open(js) as h:
                 return f.read(), json.load(h)
@@ -74,6 +79,31 @@ class ReportKernelsTest(unittest.TestCase):
         md, _ = self.run_report([], conv=conv[:2])
         self.assertNotIn("Cache probes", md)
 
+    def test_pytorch_backbone_is_a_rate_over_the_backbone_flops(self):
+        # ours: 50 GFLOP/s over 2 ms (time_unit ms) = 100 MFLOP; PyTorch's fastest run of its
+        # fastest variant at 1 thread is 4 ms (25 GFLOP/s), at 2 threads 2.5 ms (40 GFLOP/s).
+        conv = [dict(gbench("backbone/ours_winograd4_avx2/darknet53_480x640/threads:1/real_time", 0, 0, 50.0,
+                            real=2.0, cpu=2.0), time_unit="ms"),
+                dict(gbench("backbone/ours_winograd4_avx2/darknet53_480x640/threads:2/real_time", 0, 1, 50.0,
+                            real=2.0, cpu=2.0), time_unit="ms", threads=2)]
+        torch = {"torch": "1.13", "part": "backbone", "rows": [
+            {"threads": 1, "variant": "eager", "median_ms": 9.0, "min_ms": 8.0},
+            {"threads": 1, "variant": "frozen", "median_ms": 5.0, "min_ms": 4.0},
+            {"threads": 2, "variant": "frozen", "median_ms": 3.0, "min_ms": 2.5}]}
+        md, js = self.run_report([], conv=conv, torch_backbone=torch)
+        section = md.split("## Darknet-53 backbone", 1)[1]
+        self.assertIn("and PyTorch", section.splitlines()[0])
+        row1 = next(l for l in section.splitlines() if l.startswith("| darknet53_480x640 | 1 |"))
+        row2 = next(l for l in section.splitlines() if l.startswith("| darknet53_480x640 | 2 |"))
+        self.assertIn("| 25.0 |", row1)
+        self.assertIn("| 2.00× |", row1)  # winograd4 / pytorch
+        self.assertIn("| 40.0 |", row2)
+        self.assertIn("| 1.25× |", row2)
+        self.assertEqual(js["torch_backbone"]["part"], "backbone")
+        # Without the file the column is absent.
+        md, _ = self.run_report([], conv=conv)
+        self.assertNotIn("pytorch", md.split("## Darknet-53 backbone", 1)[1])
+
     def test_one_thread_rate_counts_thread_cpu_time(self):
         # Half of the wall time was lost to another process: the 1-thread rate doubles.
         b = [gbench("gemm/ours_avx2/4x8x8/threads:1/real_time", 0, 0, 30.0, real=2.0, cpu=1.0),
@@ -104,7 +134,8 @@ class ReportModelTest(unittest.TestCase):
     def report(self, d, osmi, torch):
         peak = os.path.join(d, "peak.txt")
         with open(peak, "w") as f:
-            f.write("measured single-core FMA peak: avx2 50.0 GFLOP/s (no AVX-512 on this CPU)\n")
+            f.write("openblas core: Haswell\n"
+                    "measured single-core FMA peak: avx2 50.0 GFLOP/s (no AVX-512 on this CPU)\n")
         count = self.write(d, "count.json", {"macs": 25e9})
         md, js = os.path.join(d, "m.md"), os.path.join(d, "m.json")
         res = subprocess.run([sys.executable, os.path.join(BENCH, "report_model.py"), "--peak", peak,
@@ -135,6 +166,8 @@ class ReportModelTest(unittest.TestCase):
             # 25 GMAC = 50 GFLOP in 0.8 s = 62.5 GFLOP/s over the 50 GFLOP/s core: 125%.
             self.assertAlmostEqual(r1["osmi_pct_peak"], 125.0)
             self.assertIn("| 1 | 800.0 | 1600.0 (frozen) | 2.00× | 1.60×, 2.25× | 125% |", md)
+            self.assertIn("OpenBLAS kernels Haswell", md)
+            self.assertEqual(js["openblas_core"], "Haswell")
 
     def test_one_peer_file_serves_every_osmi_run_as_before(self):
         with tempfile.TemporaryDirectory() as d:
