@@ -6,7 +6,8 @@
 //     build col[K block][pixel block] as 16-pixel panels in the thread's scratch (<= 384 KiB, L2)
 //     for each 32-pixel (AVX-512) / 16-pixel column tile:  // col slice 256 x 32 = 32 KiB: L1
 //       for each channel tile (mr rows):     // weight K block (cout x 256, <= 1.8 MiB) from L2
-//         micro-kernel, C = y[co][p] with ldc = oh*ow: NCHW rows, bias per row
+//         micro-kernel, C = y[co][p] with ldc = oh*ow: NCHW rows, bias per row; its k loop
+//         also prefetches a share of the next block's input and output lines into L2
 // This is the GEMM driver's order (the vector operand's slice in L1, the broadcast operand
 // streaming from L2, 48 B per k step); 128 pixels keep the C block (cout x 128) in L2 too.
 // The im2col copy costs one load+store per element and is shared by every output channel
@@ -17,6 +18,7 @@
 
 #include "gemm_ukernel.h"
 #include "im2col_panels.h"
+#include "prefetch_runs.h"
 #include "osmi/kernels/conv.h"
 #include "osmi/kernels/thread_pool.h"
 
@@ -70,6 +72,30 @@ struct ConvJob {
   detail::Im2colSrc src;
   detail::Im2colFn im2col;  // the active ISA's variant
   bool prefetch_every_block;  // a chunk's weights outgrow L2: later pixel blocks meet them cold too
+  int ahead;                  // pixel blocks from a chunk's to the next one its thread is likely to run
+};
+
+// Prefetch runs dealt out to kernel calls, `share` runs per call, in order.
+struct RunDealer {
+  detail::PrefetchRuns r;
+  int share = 0, next = 0;
+  void deal(int calls) { share = (r.runs + calls - 1) / std::max(calls, 1); }
+  bool left() const { return next < r.runs; }
+  void give(UkArgs& g, int runs) {
+    const int n = std::min(runs, r.runs - next);
+    g.pf = r.first + next * r.stride;
+    g.pf_lines = n * r.lines;
+    g.pf_run_lines = r.lines;
+    g.pf_run_stride = r.stride;
+    next += n;
+  }
+  void give(UkArgs& g) { give(g, share); }
+  void rest() {  // what no call took, back to back
+    if (!left()) return;
+    UkArgs h{};
+    give(h, r.runs);
+    detail::PrefetchCursor(h).rest();
+  }
 };
 
 void conv_chunk(const ConvJob& j, int chunk, int thread) {
@@ -93,9 +119,42 @@ void conv_chunk(const ConvJob& j, int chunk, int thread) {
   g.a_stride = kConvRowTile;
   const int subs = (kConvRowTile + t.mr_max - 1) / t.mr_max;  // kernel calls per channel tile
   const bool pf_block = j.prefetch_every_block || pbi < 2;   // see the prefetch comment below
+  // Kernel calls per K block (channel tiles x their mr_max sub-tiles x column tiles), and those
+  // of them that carry the next weight tile's prefetch instead (see below).
+  int tile_calls = 0, weight_pf_calls = 0;
+  for (int ct = ct_begin; ct < ct_end; ++ct) {
+    const int n = std::min(subs, (j.s.cout - ct * kConvRowTile + t.mr_max - 1) / t.mr_max);
+    tile_calls += n;
+    if ((ct - ct_begin) % kTilesPerCoBlock != kTilesPerCoBlock - 1 && ct + 1 < ct_end) weight_pf_calls += n;
+  }
+  const int free_calls = (count + tile_cols - 1) / tile_cols * tile_calls - (pf_block ? weight_pf_calls : 0);
+  // The pixel block this thread is likely to run next: the pool deals chunks in order to
+  // whichever thread is free, so with equal chunks that is `threads` blocks on, not the next.
+  const int next_p = p_begin + j.ahead * j.pb.nb;
+  const int next_count = std::min(j.pb.nb, j.npix - next_p);
+  const int row_begin = ct_begin * kConvRowTile, rows = std::min(j.s.cout, ct_end * kConvRowTile) - row_begin;
   for (int kk0 = 0;; kk0 += j.kc) {
     const int kc = std::min(j.kc, j.kdim - kk0);
+    const bool last_kb = kk0 + j.kc >= j.kdim;
     j.im2col(j.src, p_begin, count, kk0, kc, col);
+    // Prefetches into L2 for that next block, spread through the k loops of the kernel calls
+    // that do not prefetch weights, a whole number of runs per call, alternating between:
+    // - its input for this K block: each channel row of a block is a separate short stream
+    //   (cin of them), too many for the hardware prefetchers. (Sessions 7-22 issued these in one
+    //   burst during the copy; then the 1x1 convs spent a quarter of their time in im2col.)
+    // - during the last K block, its output rows: its first K block's stores would otherwise
+    //   each wait for a read for ownership from L3 or DRAM (dn0 writes 39 MB). A read prefetch
+    //   is enough: a line no other core holds arrives exclusive, and the store then owns it.
+    //   (PREFETCHW would need -mprfchw, a feature the dispatcher does not check.)
+    // Side by side on Zen 5 (bench/README.md, session 23): 1.2-1.6x on the high-resolution
+    // layers (dn0-dn4) at 1 and 2 threads, level on the small maps.
+    RunDealer in{detail::im2col_block_runs(j.src, next_p, j.pb.nb, kk0, kc)};
+    RunDealer out{last_kb && next_count > 0 ? detail::plane_runs(j.y, npix, row_begin, rows, next_p, next_p + next_count)
+                                            : detail::PrefetchRuns{}};
+    const int out_calls = out.r.runs > 0 && in.r.runs > 0 ? free_calls / 2 : out.r.runs > 0 ? free_calls : 0;
+    in.deal(free_calls - out_calls);
+    out.deal(out_calls);
+    int call = 0;
     g.kc = kc;
     g.b_panel = static_cast<size_t>(kc) * kPanel;
     g.load_c = kk0 != 0;
@@ -132,6 +191,11 @@ void conv_chunk(const ConvJob& j, int chunk, int thread) {
             const int first = std::min(pf_lines, si * pf_share);
             g.pf = pf ? nw + first * 16 : nullptr;
             g.pf_lines = pf ? std::min(pf_lines, first + pf_share) - first : 0;
+            g.pf_run_lines = 0;
+            if (!pf) {
+              RunDealer& d = (call++ & 1) && out.left() ? out : in.left() ? in : out;
+              if (d.left()) d.give(g);
+            }
             g.a = j.w + (static_cast<size_t>(ct) * j.kdim + kk0) * kConvRowTile + sub;
             g.bias = j.bias ? j.bias + co0 : nullptr;
             g.c = j.y + co0 * npix + p;
@@ -141,7 +205,9 @@ void conv_chunk(const ConvJob& j, int chunk, int thread) {
         }
       }
     }
-    if (kk0 + j.kc >= j.kdim) break;
+    in.rest();
+    out.rest();
+    if (last_kb) break;
   }
 }
 
@@ -178,8 +244,9 @@ void conv2d_packed(const Conv2dShape& s, const float* x, const float* packed_w, 
   const int threads = pool ? pool->threads() : 1;
   ConvJob j{&t, s, oh, ow, npix, kdim, x, packed_w, bias, residual, act, slope, y, scratch, 0,
             std::min(kConvKc, std::max(kdim, 1)), pixel_blocking(npix, threads),
-            (s.cout + kConvRowTile - 1) / kConvRowTile, 1, {}, detail::im2col_panels_for(t.isa), false};
-  j.src = {x, s.cin, s.h, s.w, s.k, s.stride, ow, npix, j.pb.nb};
+            (s.cout + kConvRowTile - 1) / kConvRowTile, 1, {}, detail::im2col_panels_for(t.isa), false,
+            std::max(threads, 1)};
+  j.src = {x, s.cin, s.h, s.w, s.k, s.stride, ow, npix};
   j.per_thread = static_cast<size_t>(j.pb.nb) * j.kc;
   if (threads > 1 && int64_t(npix) * s.cout * kdim >= (int64_t(1) << 15)) {
     const int want = 2 * threads;  // two chunks per thread absorb a slow or preempted core

@@ -11,6 +11,7 @@
 // adds the residual, and only columns < ncols of C are ever read or written.
 #pragma once
 #include <cstddef>
+#include <cstdint>
 #include <utility>
 
 #include "activation.h"
@@ -44,6 +45,11 @@ struct UkArgs {
   // for ~5% of a GEMM's time (perf). A hint only: results never change.
   const float* pf;
   int pf_lines;
+  // The lines come in runs of pf_run_lines contiguous lines, a run pf_run_stride floats after
+  // the previous one (0: one run of all pf_lines): the convolution's next pixel block, a short
+  // row segment per input (or output) channel, one channel plane apart (prefetch_runs.h).
+  int pf_run_lines = 0;
+  std::ptrdiff_t pf_run_stride = 0;
 };
 
 // How the x86 kernels spread `lines` prefetches over kc steps: `lines` of them every `every`
@@ -62,19 +68,44 @@ inline void prefetch_lines_l2(const float* p, int lines) {
   for (int i = 0; i < lines; ++i) __builtin_prefetch(p + 16 * i, 0, 2);
 }
 
+// Walks g's prefetch lines, run by run (see UkArgs::pf_run_lines).
+// Addresses as integers: after a block's last run the cursor points past the buffer, which a
+// prefetch may (it never faults) but pointer arithmetic may not.
+struct PrefetchCursor {
+  uintptr_t p;
+  int left, run_left, run_lines;
+  std::ptrdiff_t jump;  // bytes from a run's last line to the next run's first
+  explicit PrefetchCursor(const UkArgs& g)
+      : p(reinterpret_cast<uintptr_t>(g.pf)), left(g.pf_lines),
+        run_left(g.pf_run_lines > 0 ? g.pf_run_lines : g.pf_lines), run_lines(run_left),
+        jump(std::ptrdiff_t(sizeof(float)) * (g.pf_run_stride - 16 * std::ptrdiff_t(run_left - 1))) {}
+  void issue() {
+    __builtin_prefetch(reinterpret_cast<const void*>(p), 0, 2);
+    --left;
+    if (--run_left == 0) {
+      run_left = run_lines;
+      p += jump;
+    } else {
+      p += 64;
+    }
+  }
+  void rest() {
+    while (left > 0) issue();
+  }
+};
+
 // The x86 kernels' k loop: step() g.kc times, with g's prefetches paced between groups of
 // steps. Always inlined, so the kernel's accumulators (captured by reference) stay registers
 // (check_hot_loops.py verifies it on the built library).
 template <class Step>
 [[gnu::always_inline]] inline void k_loop_prefetching(const UkArgs& g, Step&& step) {
-  const float* pf = g.pf;
-  int pf_left = g.pf_lines;
-  const PrefetchPace pace = prefetch_pace(g.kc, pf_left);
+  PrefetchCursor pf(g);
+  const PrefetchPace pace = prefetch_pace(g.kc, pf.left);
   for (int k0 = 0; k0 < g.kc; k0 += pace.every) {
-    for (int q = 0; q < pace.lines && pf_left > 0; ++q, --pf_left, pf += 16) __builtin_prefetch(pf, 0, 2);
+    for (int q = 0; q < pace.lines && pf.left > 0; ++q) pf.issue();
     for (int kk = k0, k1 = k0 + pace.every < g.kc ? k0 + pace.every : g.kc; kk < k1; ++kk) step();
   }
-  prefetch_lines_l2(pf, pf_left);
+  pf.rest();
 }
 
 using UkFn = void (*)(const UkArgs&);

@@ -30,7 +30,7 @@ inline float32x4_t fma_n(float32x4_t acc, float32x4_t b, float s) {
 
 template <int MR>
 void neon_full(const UkArgs& g) {
-  prefetch_lines_l2(g.pf, g.pf_lines);
+  PrefetchCursor(g).rest();
   // Every loop over acc is unrolled: one run-time index would put the array in memory, and GCC
   // then stores the accumulators on every k step (the AVX2 kernel lost 1.45x that way).
   float32x4_t acc[MR][4];

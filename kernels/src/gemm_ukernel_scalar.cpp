@@ -11,7 +11,7 @@ namespace {
 
 template <int MR>
 void scalar_full(const UkArgs& g) {
-  prefetch_lines_l2(g.pf, g.pf_lines);
+  PrefetchCursor(g).rest();
   float acc[MR][16];
   for (int i = 0; i < MR; ++i)
     for (int j = 0; j < 16; ++j) acc[i][j] = g.load_c ? g.c[i * g.ldc + j] : 0.0f;

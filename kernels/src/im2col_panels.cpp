@@ -47,6 +47,25 @@ constexpr int kMaxPanels = kIm2colMaxPanels;
 
 }  // namespace
 
+PrefetchRuns im2col_block_runs(const Im2colSrc& s, int p0, int count, int kk0, int kc) {
+  const int taps = s.k * s.k;
+  const int c0 = (kk0 + taps - 1) / taps, c1 = std::min(s.cin, (kk0 + kc + taps - 1) / taps);
+  const int q0 = p0, q1 = std::min(s.npix, p0 + count);
+  if (c0 >= c1 || q0 >= q1) return {};
+  size_t begin, end;  // floats of a channel plane
+  if (s.k == 1 && s.stride == 1) {  // reads exactly its pixels
+    begin = static_cast<size_t>(q0);
+    end = static_cast<size_t>(q1);
+  } else {  // whole input rows: those of its first output row's top tap to its last row's bottom
+    const int pad = s.k / 2;
+    const int iy0 = std::max(0, (q0 / s.ow) * s.stride - pad);
+    const int iy1 = std::min(s.h - 1, ((q1 - 1) / s.ow) * s.stride - pad + s.k - 1);
+    begin = static_cast<size_t>(iy0) * s.w;
+    end = std::min(static_cast<size_t>(iy1 + 1) * s.w, begin + 128 * 16);
+  }
+  return plane_runs(s.x, static_cast<size_t>(s.h) * s.w, c0, c1 - c0, begin, end);
+}
+
 // col[kk0 + r][p0 + 16q + l] -> dst[(q * kc + r) * 16 + l], zero-padded (borders and lanes past
 // `count`). Rows of the same (ci, ky, kx) are done for all panels of the block at once, so the
 // index decomposition is paid once per row, and each output-row run is one memcpy (stride 1).
@@ -62,10 +81,6 @@ void im2col_panels_baseline(const Im2colSrc& j, int p0, int count, int kk0, int 
       for (int q = 0; q < panels; ++q) {
         float* d = dst + q * panel_stride + r * kPanel;
         const int lanes = std::min(kPanel, count - q * kPanel);
-        // Each channel row of the block is a separate short stream (cin of them), too many for
-        // the hardware prefetchers: fetch the next block's line into L2 while copying this one.
-        // (A prefetch never faults, so running past the end of x on the last block is fine.)
-        __builtin_prefetch(src + q * kPanel + j.next_block, 0, 2);
         if (lanes == kPanel) {
           copy_panel_row(d, src + q * kPanel);
           continue;
@@ -89,12 +104,9 @@ void im2col_panels_baseline(const Im2colSrc& j, int p0, int count, int kk0, int 
       l += len;
     }
   }
-  const Im2colPrefetch pf = im2col_next_block_span(s, p0);
   for (int r = 0; r < kc; ++r) {
     const int kk = kk0 + r, ci = kk / taps, ky = (kk % taps) / s.k, kx = kk % s.k;
     const float* xc = j.x + static_cast<size_t>(ci) * plane;
-    if (kk % taps == 0)
-      for (size_t l = 0; l < pf.lines; ++l) __builtin_prefetch(xc + pf.begin + l * 16, 0, 2);
     for (int q = 0; q < panels; ++q) {
       float* d = dst + q * panel_stride + r * kPanel;
       const int lanes = std::min(kPanel, count - q * kPanel);

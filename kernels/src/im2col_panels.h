@@ -11,10 +11,10 @@
 //                           no per-element branches; 1x1, and k ≤ kIm2colMaxK at stride 1 or 2
 //                           (every DarkNet/fusion conv). Other shapes go to the baseline.
 #pragma once
-#include <algorithm>
 #include <cstddef>
 
 #include "osmi/kernels/dispatch.h"
+#include "prefetch_runs.h"
 
 namespace osmi::kernels::detail {
 
@@ -23,7 +23,6 @@ struct Im2colSrc {
   int cin, h, w;
   int k, stride;     // square kernel, padding k/2
   int ow, npix;      // output width, output pixels
-  int next_block;    // pixels per block: the next block's input is prefetched into L2
 };
 
 inline constexpr int kIm2colMaxK = 7;
@@ -31,24 +30,15 @@ inline constexpr int kIm2colMaxPixels = 384;  // largest pixel block (count) a c
 inline constexpr int kIm2colPanel = 16;        // pixels per panel
 inline constexpr int kIm2colMaxPanels = kIm2colMaxPixels / kIm2colPanel + 2;
 
-// Input span the next pixel block (s.next_block pixels from p0 + s.next_block) reads from each
-// channel: every variant prefetches it into L2 on the channel's first tap, because each channel
-// row of a block is a separate short stream, too many for the hardware prefetchers. Lines of 16
-// floats from `begin`, capped at 128 so a tall block cannot flood L2; none after the last block.
-struct Im2colPrefetch {
-  std::size_t begin = 0, lines = 0;
-};
-inline Im2colPrefetch im2col_next_block_span(const Im2colSrc& s, int p0) {
-  Im2colPrefetch pf;
-  if (p0 + s.next_block >= s.npix) return pf;
-  const int pad = s.k / 2;
-  const int q0 = p0 + s.next_block, q1 = std::min(s.npix, q0 + s.next_block) - 1;
-  const int iy0 = std::max(0, (q0 / s.ow) * s.stride - pad);
-  const int iy1 = std::min(s.h - 1, (q1 / s.ow) * s.stride - pad + s.k - 1);
-  pf.begin = static_cast<std::size_t>(iy0) * s.w;
-  pf.lines = std::min<std::size_t>(128, (static_cast<std::size_t>(iy1 + 1) * s.w - pf.begin + 15) / 16);
-  return pf;
-}
+// The input that the im2col of pixels [p0, p0 + count) reads for the K block [kk0, kk0 + kc),
+// one run per channel (stride: a channel plane, h·w floats). Its channels are those whose first
+// tap lies in the K block (a 1x1 stride-1 conv: exactly the block's channels), so consecutive
+// K blocks cover each channel once. conv2d_packed prefetches a later block's runs into L2
+// while a block computes: each channel row of a block is a separate short stream, too many for
+// the hardware prefetchers. A k x k conv's run is the whole input rows the pixels touch,
+// capped at 128 lines so a tall block cannot flood L2. No runs for an empty block. The copy
+// itself does not prefetch.
+PrefetchRuns im2col_block_runs(const Im2colSrc& s, int p0, int count, int kk0, int kc);
 
 using Im2colFn = void (*)(const Im2colSrc& s, int p0, int count, int kk0, int kc, float* dst);
 

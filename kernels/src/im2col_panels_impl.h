@@ -94,7 +94,6 @@ void pointwise(const Im2colSrc& s, int p0, int count, int kk0, int kc, float* ds
     const float* src = s.x + static_cast<size_t>(kk0 + r) * plane + p0;
     float* d = dst + r * kPanel;
     for (int q = 0; q < panels; ++q) {
-      __builtin_prefetch(src + q * kPanel + s.next_block, 0, 2);  // never faults
       R::store(d + q * panel_stride, q + 1 < panels ? R::load(src + q * kPanel)
                                                     : R::or_s1(R::zero(), tail_mask, src + q * kPanel));
     }
@@ -113,12 +112,9 @@ void spatial(const Im2colSrc& s, int p0, int count, int kk0, int kc, float* dst)
   const int pad = s.k / 2, taps = s.k * s.k, panels = (count + kPanel - 1) / kPanel;
   const size_t plane = static_cast<size_t>(s.h) * s.w;
   const size_t panel_stride = static_cast<size_t>(kc) * kPanel;
-  const Im2colPrefetch pf = im2col_next_block_span(s, p0);
   int ci = kk0 / taps, ky = (kk0 % taps) / s.k, kx = kk0 % s.k;
   for (int r = 0; r < kc; ++r) {
     const float* xc = s.x + static_cast<size_t>(ci) * plane;
-    if (ky == 0 && kx == 0)
-      for (size_t l = 0; l < pf.lines; ++l) __builtin_prefetch(xc + pf.begin + l * 16, 0, 2);
     float* d = dst + r * kPanel;
     for (int q = 0; q < panels; ++q) {
       if (runs[first[q]].full >> kx & 1) {  // one run, all lanes valid

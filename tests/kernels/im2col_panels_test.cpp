@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <cstring>
 #include <limits>
+#include <string>
 #include <vector>
 
 #include "im2col_panels.h"
@@ -57,7 +58,7 @@ void check_shape(const Shape& s, int block) {
   const int oh = (s.h + 2 * pad - s.k) / s.stride + 1, ow = (s.w + 2 * pad - s.k) / s.stride + 1;
   const int npix = oh * ow, kdim = s.cin * s.k * s.k;
   const auto x = input(s, 17u + s.cin * 31u + s.w);
-  const d::Im2colSrc src{x.data(), s.cin, s.h, s.w, s.k, s.stride, ow, npix, block};
+  const d::Im2colSrc src{x.data(), s.cin, s.h, s.w, s.k, s.stride, ow, npix};
   // K blocks: whole blocks of 256, then one starting mid-tap (kk0 = 5) of odd length.
   std::vector<std::pair<int, int>> kblocks;
   for (int kk0 = 0; kk0 < kdim; kk0 += 256) kblocks.push_back({kk0, std::min(256, kdim - kk0)});
@@ -93,6 +94,78 @@ TEST(Im2colPanels, SimdVariantsWriteTheBaselinesBits) {
   };
   for (const Shape& s : shapes)
     for (int block : {128, 384, 32, 48}) check_shape(s, block);
+}
+
+// im2col_block_runs, what conv2d_packed prefetches of a later pixel block's input: every input
+// float that block's im2col reads for channels whose first tap lies in the K block is in
+// one of the lines that prefetching that channel's run fetches, the runs are no longer than
+// the rows (or, for 1x1, the pixels) it reads plus two lines, and a block past the image has
+// none. Coverage is exact arithmetic, so there
+// is no tolerance. A miss would only cost speed, but conv2d_packed relies on the coverage.
+void check_block_runs(const Shape& s, int block) {
+  const int pad = s.k / 2, taps = s.k * s.k;
+  const int oh = (s.h + 2 * pad - s.k) / s.stride + 1, ow = (s.w + 2 * pad - s.k) / s.stride + 1;
+  const int npix = oh * ow, kdim = s.cin * taps;
+  const size_t plane = size_t(s.h) * s.w;
+  const std::vector<float> x(s.cin * plane + 16);
+  const d::Im2colSrc src{x.data(), s.cin, s.h, s.w, s.k, s.stride, ow, npix};
+  const std::string where = "cin" + std::to_string(s.cin) + " " + std::to_string(s.h) + "x" +
+                            std::to_string(s.w) + " k" + std::to_string(s.k) + " s" +
+                            std::to_string(s.stride) + " block " + std::to_string(block);
+  for (int q0 = 0; q0 <= npix; q0 += block)  // the last one starts past the image
+    for (int kc : {256, 7}) {
+      for (int kk0 = 0; kk0 < kdim; kk0 += kc) {
+        const d::PrefetchRuns in = d::im2col_block_runs(src, q0, block, kk0, std::min(kc, kdim - kk0));
+        const int q1 = std::min(npix, q0 + block);
+        int c0 = -1, channels = 0;  // channels whose tap 0 is in [kk0, kk0 + kc)
+        for (int c = 0; c < s.cin; ++c)
+          if (c * taps >= kk0 && c * taps < kk0 + kc) c0 = c0 < 0 ? c : c0, ++channels;
+        if (q0 >= npix || channels == 0) {
+          ASSERT_EQ(in.runs, 0) << where << " q0 " << q0 << " kk0 " << kk0;
+          continue;
+        }
+        ASSERT_EQ(in.runs, channels) << where << " q0 " << q0 << " kk0 " << kk0;
+        ASSERT_EQ(in.stride, std::ptrdiff_t(plane)) << where;
+        int iy_lo = s.h, iy_hi = -1;
+        for (int c = c0; c < c0 + channels; ++c) {
+          // The lines a prefetch of each of the run's addresses fetches.
+          const uintptr_t line0 = reinterpret_cast<uintptr_t>(in.first + (c - c0) * plane) / 64;
+          for (int p = q0; p < q1; ++p)
+            for (int ky = 0; ky < s.k; ++ky)
+              for (int kx = 0; kx < s.k; ++kx) {
+                const int iy = p / ow * s.stride + ky - pad, ix = p % ow * s.stride + kx - pad;
+                if (iy < 0 || iy >= s.h || ix < 0 || ix >= s.w) continue;
+                iy_lo = std::min(iy_lo, iy), iy_hi = std::max(iy_hi, iy);
+                const uintptr_t line = reinterpret_cast<uintptr_t>(&x[c * plane + size_t(iy) * s.w + ix]) / 64;
+                ASSERT_TRUE(line >= line0 && line < line0 + in.lines)
+                    << where << " q0 " << q0 << " kk0 " << kk0 << " channel " << c << " pixel " << p;
+              }
+        }
+        const int floats = s.k == 1 && s.stride == 1 ? q1 - q0 : (iy_hi - iy_lo + 1) * s.w;
+        EXPECT_LE(in.lines, (floats + 15) / 16 + 2) << where << " q0 " << q0;
+      }
+    }
+}
+
+TEST(Im2colPanels, BlockRunsCoverWhatTheBlocksIm2colReads) {
+  const Shape shapes[] = {
+      {64, 24, 40, 1, 1}, {130, 9, 7, 1, 1},  {5, 20, 15, 1, 1}, {29, 11, 10, 3, 1},
+      {16, 17, 33, 3, 2}, {3, 12, 14, 5, 1}, {2, 11, 13, 7, 2}, {40, 30, 31, 3, 1},
+  };
+  for (const Shape& s : shapes)
+    for (int block : {128, 32, 48, 384}) check_block_runs(s, block);
+}
+
+// A tall block's run stops at 128 lines (plus up to two for its place in its lines).
+TEST(Im2colPanels, BlockRunsAreCappedAt128Lines) {
+  const Shape s{4, 40, 700, 3, 1};
+  const int npix = s.h * s.w;
+  const std::vector<float> x(size_t(s.cin) * s.h * s.w);
+  const d::Im2colSrc src{x.data(), s.cin, s.h, s.w, s.k, s.stride, s.w, npix};
+  const d::PrefetchRuns in = d::im2col_block_runs(src, 384, 384, 0, s.cin * 9);
+  EXPECT_EQ(in.runs, s.cin);
+  EXPECT_GE(in.lines, 128);
+  EXPECT_LE(in.lines, 130);
 }
 
 }  // namespace
