@@ -119,15 +119,20 @@ void conv_chunk(const ConvJob& j, int chunk, int thread) {
   g.a_stride = kConvRowTile;
   const int subs = (kConvRowTile + t.mr_max - 1) / t.mr_max;  // kernel calls per channel tile
   const bool pf_block = j.prefetch_every_block || pbi < 2;   // see the prefetch comment below
+  // Whether tile ct's calls on the first pixel tile prefetch the next weight tile: it has a next
+  // tile in its channel sub-block (below), and the block prefetches weights at all.
+  auto weight_pf = [&](int ct) {
+    return pf_block && (ct - ct_begin) % kTilesPerCoBlock != kTilesPerCoBlock - 1 && ct + 1 < ct_end;
+  };
   // Kernel calls per K block (channel tiles x their mr_max sub-tiles x column tiles), and those
-  // of them that carry the next weight tile's prefetch instead (see below).
+  // of them that carry the next weight tile's prefetch instead.
   int tile_calls = 0, weight_pf_calls = 0;
   for (int ct = ct_begin; ct < ct_end; ++ct) {
     const int n = std::min(subs, (j.s.cout - ct * kConvRowTile + t.mr_max - 1) / t.mr_max);
     tile_calls += n;
-    if ((ct - ct_begin) % kTilesPerCoBlock != kTilesPerCoBlock - 1 && ct + 1 < ct_end) weight_pf_calls += n;
+    if (weight_pf(ct)) weight_pf_calls += n;
   }
-  const int free_calls = (count + tile_cols - 1) / tile_cols * tile_calls - (pf_block ? weight_pf_calls : 0);
+  const int free_calls = (count + tile_cols - 1) / tile_cols * tile_calls - weight_pf_calls;
   // The pixel block this thread is likely to run next: the pool deals chunks in order to
   // whichever thread is free, so with equal chunks that is `threads` blocks on, not the next.
   const int next_p = p_begin + j.ahead * j.pb.nb;
@@ -182,7 +187,7 @@ void conv_chunk(const ConvJob& j, int chunk, int thread) {
           // Weights that fit in L2 are cold only for a thread's first pixel block: blocks 0
           // and 1 (the first chunks dealt at 1 and 2 threads) prefetch, later ones do not (the
           // extra loop level cost the small early layers ~8% for lines already in L2).
-          const bool pf = pp == 0 && ct + 1 < cb1 && pf_block;
+          const bool pf = pp == 0 && weight_pf(ct);
           const float* nw = pf ? j.w + (static_cast<size_t>(ct + 1) * j.kdim + kk0) * kConvRowTile : nullptr;
           for (int sub = 0, si = 0; sub < kConvRowTile; sub += t.mr_max, ++si) {
             const int co0 = ct * kConvRowTile + sub;

@@ -100,8 +100,8 @@ TEST(Im2colPanels, SimdVariantsWriteTheBaselinesBits) {
 // float that block's im2col reads for channels whose first tap lies in the K block is in
 // one of the lines that prefetching that channel's run fetches, the runs are no longer than
 // the rows (or, for 1x1, the pixels) it reads plus two lines, and a block past the image has
-// none. Coverage is exact arithmetic, so there
-// is no tolerance. A miss would only cost speed, but conv2d_packed relies on the coverage.
+// none. Coverage is exact arithmetic, so there is no tolerance. A miss would only cost speed,
+// but conv2d_packed relies on the coverage.
 void check_block_runs(const Shape& s, int block) {
   const int pad = s.k / 2, taps = s.k * s.k;
   const int oh = (s.h + 2 * pad - s.k) / s.stride + 1, ow = (s.w + 2 * pad - s.k) / s.stride + 1;
